@@ -172,9 +172,9 @@ VehicleModel = SingleIntegrator | DubinsCar
 
 
 def car_kappa(speed: float, sigma: float, length_scale: float) -> float:
-    """Dimensionless drift-to-diffusion ratio κ of the car on a leg.
+    r"""Dimensionless drift-to-diffusion ratio κ of the car on a leg.
 
-    .. math:: \\kappa = \\frac{v}{\\sigma^2 \\ell}
+    .. math:: \kappa = \frac{v}{\sigma^2 \ell}
 
     where ℓ is the world length of one canonical unit (the table's scale). Writing
     x = ℓ x̃ and t = t̃/σ² turns eq. (15) into dx̃ = κ cos θ dt̃, dθ = dW̃: the
