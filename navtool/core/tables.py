@@ -158,11 +158,10 @@ class Table:
         return str(self.meta.get("id", "unnamed"))
 
     def content_sha256(self) -> str:
-        """sha256 over the arrays (g then control, float64 little-endian) and the grid."""
+        """sha256 of the arrays as stored in a table file (float32 LE, g then control)."""
         h = hashlib.sha256()
-        h.update(repr((self.grid, self.leg.to_json())).encode())
         for arr in (self.g, self.control):
-            h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+            h.update(np.ascontiguousarray(arr, dtype="<f4").tobytes())
         return h.hexdigest()
 
     def evaluate(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
