@@ -1,0 +1,148 @@
+"""The ``plan`` pipeline: mission → OMPL path → waypoints and maximal domains → tables.
+
+Application layer (no terminal, no click): used by ``navtool plan``, the tests and the
+benchmarks. Data flow (DESIGN.md §5): io.mission → io.ompl_planner → core.domains →
+core.catalog/tables → the plan dict written by io.plan_file.
+
+Objective of "maximal" (docs/plan-format.md): for every leg and every catalog shape the
+largest scale at which the placed shape fits the free space with both goal sets inside
+(paper eq. 13); among the shapes, the one whose expected optimal control cost
+−log g at the leg's start waypoint is least — the cost the robot pays (DESIGN.md §2:
+the expected cost of the unbounded optimal law from q₀ is −log g(q₀)). For the car the
+cost is read from the table of the shape whose κ is nearest the one the leg would have.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from navtool import __version__
+from navtool.core.catalog import geometry_key
+from navtool.core.models import DubinsCar, car_kappa
+from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
+
+__all__ = ["PlanResult", "plan_mission"]
+
+
+@dataclass
+class PlanResult:
+    """A plan and the facts about how it was made."""
+
+    plan: dict
+    free_geometry: object | None
+    ompl_seconds: float
+    fitting_seconds: float
+
+
+def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.ndarray]:
+    """cost(k, canonical points) = −log g of shape k's table at those points."""
+    tables = []
+    for shape in shapes:
+        if shape.model == "dubins":
+            kappa = car_kappa(model.speed, model.sigma, 1.0)
+            entry, _ = catalog.select(shape, kappa)
+        else:
+            entry, _ = catalog.select(shape)
+        tables.append(catalog.load(entry.id, entry.sha256))
+
+    def cost(k: int, points: np.ndarray) -> np.ndarray:
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        table = tables[k]
+        if table.leg.model == "dubins":
+            # the car leaves its start facing along the leg (canonical +x): θ = 0
+            pts = np.column_stack([pts[:, :2], np.zeros(len(pts))])
+        g, _ = table.evaluate(pts)
+        with np.errstate(divide="ignore"):
+            return -np.log(np.clip(g, 1e-300, 1.0))
+
+    return cost
+
+
+def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
+    """Plan a mission end to end; return the plan dict (format ``navtool.plan/1``)."""
+    from navtool.core.domains import fit_legs
+    from navtool.io.ompl_planner import plan_path
+
+    say = progress or (lambda _msg: None)
+    model = mission.vehicle
+    d = model.spatial_dim
+    space = mission.free_space()
+    start = np.asarray(mission.start, dtype=float)
+    goal = np.asarray(mission.goal, dtype=float)
+    say("planning a path with OMPL")
+    t0 = time.perf_counter()
+    turning = None
+    if isinstance(model, DubinsCar) and math.isfinite(model.input_bound):
+        turning = model.speed / model.input_bound
+    path = plan_path(
+        space, start[:d], goal[:d], planner=mission.planner.name,
+        iterations=mission.planner.iterations, seed=mission.planner.seed,
+        goal_tolerance=0.0, turning_radius=turning,
+    )
+    t1 = time.perf_counter()
+    say("fitting domains")
+    shapes = catalog.shapes(model.name, d)
+    cost = _cost_function(catalog, shapes, model)
+    fit = fit_legs(
+        space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
+        start_radius=mission.start_radius, goal_radius=mission.goal_radius,
+        shapes=shapes, cost=cost,
+    )
+    t2 = time.perf_counter()
+    legs = []
+    for fl in fit.legs:
+        shape = shapes[fl.shape_index]
+        kappa_leg = None
+        if isinstance(model, DubinsCar):
+            kappa_leg = car_kappa(model.speed, model.sigma, fl.transform.scale)
+            entry, ratio = catalog.select(shape, kappa_leg)
+        else:
+            entry, ratio = catalog.select(shape)
+        table_json = {"id": entry.id, "sha256": entry.sha256,
+                      "transform": fl.transform.to_json()}
+        if kappa_leg is not None:
+            table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
+                               "kappa_ratio": ratio})
+        legs.append({
+            "index": len(legs) + 1,
+            "start": {"center": list(map(float, fl.start_center)),
+                      "radius": float(fl.start_radius)},
+            "goal": {"center": list(map(float, fl.goal_center)),
+                     "radius": float(fl.goal_radius)},
+            "domain": fl.domain.to_json(),
+            "table": table_json,
+            "expected_cost": _finite(fl.objective),
+            "domain_area": fl.domain.area(),
+        })
+    plan = {
+        "format": PLAN_FORMAT,
+        "navtool_version": __version__,
+        "mission": {"file": str(mission.source), "sha256": mission.sha256,
+                    "name": mission.name},
+        "vehicle": vehicle_to_json(model, mission.control_rate),
+        "start": list(map(float, start)),
+        "goal": {"center": list(map(float, goal[:d])), "radius": float(mission.goal_radius)},
+        "waypoints": [list(map(float, w)) for w in fit.waypoints],
+        "path": [list(map(float, p)) for p in np.asarray(path.waypoints)],
+        "legs": legs,
+        "planner": {"name": mission.planner.name, "iterations": mission.planner.iterations,
+                    "seed": mission.planner.seed, "path_length": float(path.length)},
+        "catalog": {"objective": "min expected cost -log g at the start waypoint",
+                    "shapes_considered": len(shapes)},
+    }
+    geom = getattr(space, "geometry", None) if d == 2 else None
+    return PlanResult(plan, geom, t1 - t0, t2 - t1)
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def shape_key(leg) -> tuple:
+    """Geometry key of a canonical leg (re-exported for the CLI)."""
+    return geometry_key(leg)
