@@ -77,7 +77,10 @@ def draw_table(table, path: str | Path) -> None:
             U = np.where(inside, c[:, 0].reshape(X.shape), np.nan)
             V = np.where(inside, c[:, 1].reshape(X.shape), np.nan)
             norm = np.hypot(U, V)
-            ax.quiver(X[sub], Y[sub], (U / norm)[sub], (V / norm)[sub], color="w", scale=30)
+            norm = np.where(norm > 0, norm, np.nan)
+            with np.errstate(invalid="ignore"):
+                ax.quiver(X[sub], Y[sub], (U / norm)[sub], (V / norm)[sub], color="w",
+                          scale=30)
             ax.set_title(f"{table.id}: g and the direction of ∇log g")
         ax.set_aspect("equal")
         ax.set_xlabel("x (canonical)")
