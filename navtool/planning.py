@@ -66,8 +66,6 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
 def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
     """Plan a mission end to end; return the plan dict (format ``navtool.plan/1``)."""
     from navtool.core.domains import fit_legs
-    from navtool.io.ompl_planner import plan_path
-
     say = progress or (lambda _msg: None)
     model = mission.vehicle
     d = model.spatial_dim
@@ -79,23 +77,19 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
     turning = None
     if isinstance(model, DubinsCar) and math.isfinite(model.input_bound):
         turning = model.speed / model.input_bound
-    path = plan_path(
-        space, start[:d], goal[:d], planner=mission.planner.name,
-        iterations=mission.planner.iterations, seed=mission.planner.seed,
-        goal_tolerance=0.0, turning_radius=turning,
-    )
+    path = _route(mission, space, start[:d], goal[:d], turning)
     t1 = time.perf_counter()
     say("fitting domains")
     shapes = catalog.shapes(model.name, d)
     cost = _cost_function(catalog, shapes, model)
-    fit = fit_legs(
+    fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
         start_radius=mission.start_radius, goal_radius=mission.goal_radius,
         shapes=shapes, cost=cost,
     )
     t2 = time.perf_counter()
     legs = []
-    for fl in fit.legs:
+    for fl in fitted_legs:
         shape = shapes[fl.shape_index]
         kappa_leg = None
         if isinstance(model, DubinsCar):
@@ -127,7 +121,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
         "vehicle": vehicle_to_json(model, mission.control_rate),
         "start": list(map(float, start)),
         "goal": {"center": list(map(float, goal[:d])), "radius": float(mission.goal_radius)},
-        "waypoints": [list(map(float, w)) for w in fit.waypoints],
+        "waypoints": [list(map(float, w)) for w in waypoints],
         "path": [list(map(float, p)) for p in np.asarray(path.waypoints)],
         "legs": legs,
         "planner": {"name": mission.planner.name, "iterations": mission.planner.iterations,
@@ -137,6 +131,40 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
     }
     geom = getattr(space, "geometry", None) if d == 2 else None
     return PlanResult(plan, geom, t1 - t0, t2 - t1)
+
+
+def _route(mission, space, start, goal, turning):
+    """The OMPL path, planned with extra clearance where the free space allows.
+
+    The shortest path hugs obstacles at exactly the clearance, where no domain of useful
+    size fits. So the path is first planned in the free space of the obstacles inflated
+    by a routing margin m on top of the clearance — m = 4%, 2%, 1% of the workspace
+    diagonal, then 0 — and the first margin that gives a path is used (its start and
+    goal must be free there too). The path is always free in the true free space; the
+    domains are fitted against the true free space.
+    """
+    from dataclasses import replace
+
+    from navtool.errors import PlanningError
+    from navtool.io.ompl_planner import plan_path
+
+    lo, hi = space.bounding_box()
+    diag = float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
+    last_error = None
+    for frac in (0.04, 0.02, 0.01, 0.0):
+        if frac > 0:
+            routed = replace(mission, clearance=mission.clearance + frac * diag).free_space()
+            if not (routed.is_free(start[None])[0] and routed.is_free(goal[None])[0]):
+                continue
+        else:
+            routed = space
+        try:
+            return plan_path(routed, start, goal, planner=mission.planner.name,
+                             iterations=mission.planner.iterations, seed=mission.planner.seed,
+                             goal_tolerance=0.0, turning_radius=turning)
+        except PlanningError as exc:
+            last_error = exc
+    raise last_error
 
 
 def _finite(x) -> float | None:
