@@ -73,7 +73,9 @@ def default_catalog(
     for b in (1.0, 0.7, 0.5, 0.35, 0.25):
         for p in (2.0, 4.0, 8.0):
             leg = CanonicalLeg("single-integrator", 2, (1.0, b), p, (0.55, 0.0), 0.12 * b)
-            specs.append(TableSpec(f"si2-b{_fmt(b)}-p{_fmt(p)}", leg, cells_2d))
+            # at least 128 cells across the narrow axis: thin corridors get finer grids
+            cells = max(cells_2d, int(math.ceil(128 / b / 64)) * 64)
+            specs.append(TableSpec(f"si2-b{_fmt(b)}-p{_fmt(p)}", leg, cells))
     for b in (1.0, 0.5):
         for p in (2.0, 4.0):
             leg = CanonicalLeg(
