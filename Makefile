@@ -16,6 +16,8 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/navtool plan missions/two_disks.toml -o demo-out/plan.json --plot demo-out/plan.png
+	$(BIN)/navtool certify demo-out/plan.json --paths 2000 --seed 1 \
+		--require 0.9 --confidence 0.95 -o demo-out/certificate.json --plot demo-out/certificate.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -28,6 +30,18 @@ tables: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+
+# ARM cross-compiler and emulator for the firmware tests (Debian packages).
+install-firmware-tools:
+	command -v arm-none-eabi-gcc >/dev/null && command -v qemu-system-arm >/dev/null || \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	    gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm; }
+
+test-firmware: $(STAMP) install-firmware-tools
+	$(BIN)/python -m pytest tests/test_firmware.py
+
+paper: $(STAMP)
+	$(BIN)/python scripts/reproduce_paper.py
 
 clean:
 	rm -rf $(VENV) demo-out .pytest_cache

@@ -1,0 +1,584 @@
+"""Waypoints along a path and the maximal domain of every leg (DESIGN.md §3, eq. 13).
+
+Placement
+---------
+A canonical leg (:class:`navtool.core.tables.CanonicalLeg`) has the domain
+D₀ = {Σ|y_k/a_k|^p < 1} (a₁ = 1) and the goal ball B(g₀, ε), g₀ on the +x axis. Leg i
+goes from waypoint q_{i−1} (start set G_{i−1} = B(q_{i−1}, r_{i−1})) to q_i. The shape is
+placed by the similarity world = offset + ℓ R y (:class:`~navtool.core.transforms.Similarity`)
+with R turning canonical +x onto q_i − q_{i−1} (optionally by a few extra angles, in
+3-D a roll about the leg axis) and offset = q_i − ℓ R g₀, so the canonical goal centre
+lands exactly on q_i and G_i = B(q_i, ℓε). Then D(ℓ) = q_i + ℓ R (D₀ − g₀): because D₀
+is convex with g₀ inside, D(ℓ) grows monotonically with ℓ, and the constraints of
+paper eq. (13) are an interval of scales:
+
+* D ⊂ free space (exact, :meth:`~navtool.core.geometry.FreeSpace.scale_limit`):
+  ℓ ≤ ℓ_free, computed directly as min over obstacle pieces of max_u N_K(u)/s(u)
+  (a rigorous lower bound of the true limit; no bisection needed);
+* closure(G_{i−1}) ⊂ D: ℓ ≥ ℓ_min, the largest gauge of the vertices of a polygon
+  (polytope) that contains the ball — a regular 128-gon of circumradius
+  r/cos(π/128) in 2-D, a hull of 800 sphere points scaled by its inradius in 3-D,
+  the two end points in 1-D. F is convex, so those vertices inside D put the whole
+  ball inside. Each gauge is found by Newton's method along its ray (certified by
+  a check just inside, bisection as fallback), rounded up, then multiplied by
+  (1 + 1e−9) for the strict inclusion of the closure;
+* closure(G_{i−1}) ∩ closure(G_i) = ∅: ℓ < (|q_i − q_{i−1}| − r_{i−1})/ε;
+* ℓε ≤ r_N on the final leg (whose waypoint is the mission goal itself) and
+  ℓε ≤ r_max on intermediate legs; the default r_max = 2·r_N
+  (:data:`DEFAULT_MAX_GOAL_FACTOR`): intermediate goal sets are hand-over regions and
+  may be looser than the final one, while staying small enough to fit the next leg;
+* G_i ⊂ D holds for every valid canonical leg (checked once per shape).
+
+The placement is feasible iff ℓ_min ≤ ℓ_max = min(ℓ_free, caps)·(1 − 1e−8); the chosen
+scale is that ℓ_max, and it satisfies every constraint (the free-space bound comes with
+proving directions, the goal-set bounds are closed form or rounded outward); the placed
+domain is checked once more with :meth:`~navtool.core.geometry.FreeSpace.contains_domain`.
+
+"Maximal" domain
+----------------
+For each shape (tables sharing one geometry, such as the car's κ family, are placed
+once) and each trial angle the largest feasible ℓ is taken — the largest domain of that
+shape. Among the feasible shapes the objective decides:
+
+* with a ``cost(shape_index, canonical_points)`` callable, the expected optimal cost
+  −log g at the leg's start waypoint q_{i−1} (what the robot pays), lowest first; every
+  table of a geometry group is evaluated at the same placement;
+* otherwise the largest area (length, volume) ℓ^d |D₀|.
+
+Waypoints
+---------
+Greedy along the planner's polyline, by arc length: from q_{i−1}, first try the goal
+itself as the final leg; otherwise the next waypoint is the farthest path point for
+which some shape admits a feasible placement — candidates on a grid of
+``scan_points`` arc lengths (only those within reach, ℓ_cap·radius(S), and seen from
+q_{i−1} by a free segment, since a convex D holding both goal sets contains the segment),
+tried far to near, then refined by ``refine_steps`` bisection steps toward the next
+(infeasible) candidate. If nothing fits, shorter legs are tried on a geometric ladder
+down to ``min_leg_length`` (default 1.05·r_{i−1}); if still nothing fits a
+:class:`navtool.errors.GeometryError` names the place, the local free width and what
+the smallest shape needs. An intermediate waypoint must also stay farther than
+2 r_i + r_N from the goal, so the final leg cannot be left without room.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from navtool.core.geometry import ConvexBody, FreeSpace
+from navtool.core.superellipse import Superellipse
+from navtool.core.tables import CanonicalLeg
+from navtool.core.transforms import Similarity, rotation_2d, rotation_aligning_x
+from navtool.errors import GeometryError
+
+__all__ = [
+    "DEFAULT_MAX_GOAL_FACTOR",
+    "FittedLeg",
+    "Placement",
+    "ShapeGroup",
+    "dedupe_shapes",
+    "ball_vertices",
+    "place_leg",
+    "fit_legs",
+]
+
+#: Default r_max = DEFAULT_MAX_GOAL_FACTOR · r_N for intermediate goal sets.
+DEFAULT_MAX_GOAL_FACTOR = 2.0
+_STRICT = 1.0 + 1e-9
+#: The chosen scale is ℓ_max·(1 − 1e−8): a relative margin under the exact limit so the
+#: independent containment check (about the domain's centre) proves it too.
+_SHRINK = 1.0 - 1e-8
+
+CostFn = Callable[[int, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class FittedLeg:
+    """One leg of the mission: start set, goal set, the placed shape and its domain.
+
+    Attributes
+    ----------
+    index
+        Leg number i (1-based: leg i reaches waypoint q_i).
+    start_center, start_radius
+        G_{i−1} = B(q_{i−1}, r_{i−1}).
+    goal_center, goal_radius
+        G_i = B(q_i, ℓε).
+    shape_index
+        Index into the caller's list of canonical shapes (tables).
+    transform
+        world = offset + ℓ R canonical.
+    domain
+        D_i in world coordinates.
+    objective
+        The objective value: the expected cost −log g at q_{i−1} (``objective_kind``
+        ``"cost"``, lower is better) or the area/length/volume (``"area"``).
+    objective_kind
+        ``"cost"`` or ``"area"``.
+    """
+
+    index: int
+    start_center: tuple[float, ...]
+    start_radius: float
+    goal_center: tuple[float, ...]
+    goal_radius: float
+    shape_index: int
+    transform: Similarity
+    domain: Superellipse
+    objective: float
+    objective_kind: str
+
+    @property
+    def scale(self) -> float:
+        """ℓ, the placement's scale."""
+        return self.transform.scale
+
+
+@dataclass(frozen=True)
+class ShapeGroup:
+    """Canonical shapes sharing one geometry (domain, exponent, goal ball)."""
+
+    leg: CanonicalLeg
+    indices: tuple[int, ...]
+
+    @property
+    def body_semi_axes(self) -> tuple[float, ...]:
+        """Semi-axes of D₀."""
+        return self.leg.semi_axes
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A feasible placement of one shape group on one leg.
+
+    Attributes
+    ----------
+    group
+        Index into the deduplicated groups.
+    transform
+        The similarity at the chosen (largest) scale.
+    scale_min, scale_max
+        The feasible interval [ℓ_min, ℓ_max]; ``transform.scale == scale_max``.
+    """
+
+    group: int
+    transform: Similarity
+    scale_min: float
+    scale_max: float
+
+    def domain(self, leg: CanonicalLeg) -> Superellipse:
+        """D(ℓ) in world coordinates."""
+        t = self.transform
+        return Superellipse.make(t.offset, tuple(t.scale * a for a in leg.semi_axes),
+                                 leg.exponent, rotation=t.matrix)
+
+
+def _geometry_key(leg: CanonicalLeg) -> tuple:
+    return (leg.dim, tuple(round(a, 12) for a in leg.semi_axes), round(leg.exponent, 12),
+            tuple(round(v, 12) for v in leg.goal_center), round(leg.goal_radius, 12))
+
+
+def dedupe_shapes(shapes: Sequence[CanonicalLeg]) -> list[ShapeGroup]:
+    """Group shapes by geometry (semi-axes, exponent, goal centre and radius).
+
+    Also checks that each goal ball lies inside its domain (G ⊂ D, required of a
+    canonical leg) and raises ``ValueError`` otherwise.
+    """
+    if not shapes:
+        raise ValueError("no canonical shapes given")
+    groups: dict[tuple, list[int]] = {}
+    for i, leg in enumerate(shapes):
+        groups.setdefault(_geometry_key(leg), []).append(i)
+    out = []
+    for idx in groups.values():
+        leg = shapes[idx[0]]
+        verts = np.asarray(leg.goal_center) + leg.goal_radius * ball_vertices(leg.dim)
+        if not np.all(leg.domain().level(verts) < 1.0):
+            raise ValueError(f"shape {idx[0]}: the goal ball is not inside the domain")
+        out.append(ShapeGroup(leg, tuple(idx)))
+    return out
+
+
+@lru_cache(maxsize=4)
+def ball_vertices(dim: int) -> np.ndarray:
+    """Vertices of a polytope that contains the closed unit ball, ``(M, dim)``.
+
+    1-D: ±1 (exact). 2-D: the regular 128-gon of circumradius 1/cos(π/128). 3-D: the
+    convex hull of 800 Fibonacci points on the sphere, scaled by 1/inradius.
+    """
+    if dim == 1:
+        return np.array([[-1.0], [1.0]])
+    if dim == 2:
+        m = 128
+        t = (np.arange(m) + 0.5) * (2 * np.pi / m)
+        return np.column_stack([np.cos(t), np.sin(t)]) / math.cos(math.pi / m)
+    from scipy.spatial import ConvexHull
+
+    m = 800
+    k = np.arange(m) + 0.5
+    z = 1.0 - 2.0 * k / m
+    r = np.sqrt(1.0 - z * z)
+    phi = np.pi * (3.0 - math.sqrt(5.0)) * k
+    pts = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+    hull = ConvexHull(pts)
+    inradius = float(np.min(-hull.equations[:, -1]))
+    return pts / (inradius * (1.0 - 1e-12))
+
+
+def _gauge(body: ConvexBody, w: np.ndarray) -> np.ndarray:
+    """Upper bounds on the gauge γ(w) = inf{ℓ > 0 : w ∈ ℓS} of S = R(D₀ − g₀).
+
+    Along the ray y(σ) = g₀ + σ Rᵀw the convex level φ(σ) = F₀(y(σ)) − 1 is negative at
+    0 and crosses 0 once, at σ* = 1/γ. Newton's method from a point beyond the root
+    decreases monotonically to σ* (φ convex); stepping 1e−12 below the last iterate and
+    checking φ < 0 there certifies σ_lo ≤ σ*, hence γ ≤ 1/σ_lo. Where the check fails,
+    bisection (56 halvings) takes over.
+    """
+    w = np.atleast_2d(w)
+    norm = np.linalg.norm(w, axis=1)
+    out = np.zeros(len(w))
+    nz = norm > 0
+    if not np.any(nz):
+        return out
+    a, r, g, _ = body._arrays
+    p = 2.0 if body.dim == 1 else body.exponent
+    v = (w[nz] @ r) / a  # direction in scaled body coordinates
+    g_s = g / a
+    sig = np.full(len(v), 2.0 * body.radius()) / norm[nz]
+    for _ in range(40):
+        y = g_s + sig[:, None] * v
+        ay = np.abs(y)
+        phi = np.sum(ay**p, axis=1) - 1.0
+        dphi = np.sum(p * ay ** (p - 1) * np.sign(y) * v, axis=1)
+        step = np.where(dphi > 0, phi / np.where(dphi > 0, dphi, 1.0), 0.0)
+        sig = sig - step
+        if np.all(np.abs(step) <= 1e-15 * sig):
+            break
+    lo = sig * (1.0 - 1e-12)
+    ok = body.level(lo[:, None] * w[nz]) < 1.0
+    if not np.all(ok):
+        bad = np.flatnonzero(~ok)
+        blo = np.zeros(bad.size)
+        bhi = np.full(bad.size, 2.0 * body.radius()) / norm[nz][bad]
+        for _ in range(56):
+            mid = 0.5 * (blo + bhi)
+            inside = body.level(mid[:, None] * w[nz][bad]) < 1.0
+            blo = np.where(inside, mid, blo)
+            bhi = np.where(inside, bhi, mid)
+        lo[bad] = blo
+    with np.errstate(divide="ignore"):
+        out[nz] = np.where(lo > 0, 1.0 / lo, np.inf)
+    return out
+
+
+def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
+    d = direction.size
+    if d == 1:
+        return np.array([[1.0 if direction[0] >= 0 else -1.0]])
+    if d == 2:
+        return rotation_2d(math.atan2(direction[1], direction[0]) + offset)
+    r = rotation_aligning_x(direction)
+    c, s = math.cos(offset), math.sin(offset)
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return r @ roll
+
+
+def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start_radius: float,
+              goal, goal_radius_cap: float,
+              angle_offsets: Sequence[float] = (0.0,),
+              feasibility_only: bool = False) -> list[Placement]:
+    """All feasible placements (one per trial angle) of a shape on a leg, at ℓ_max.
+
+    Parameters
+    ----------
+    free
+        The free space.
+    group
+        The shape (its geometry).
+    group_index
+        Recorded in the result.
+    start, start_radius
+        G_{i−1}.
+    goal
+        q_i (the canonical goal centre maps onto it).
+    goal_radius_cap
+        r_N (final leg) or r_max (intermediate).
+    angle_offsets
+        Extra rotations: about the normal in 2-D, a roll about the leg axis in 3-D.
+    feasibility_only
+        Stop at the first feasible angle and return it at ℓ_min (whether the leg is
+        possible at all; the scale search then stops as soon as ℓ_min is proved).
+
+    Returns
+    -------
+    list of Placement
+        Empty when no angle is feasible.
+    """
+    leg = group.leg
+    q0 = np.asarray(start, dtype=float).ravel()
+    q1 = np.asarray(goal, dtype=float).ravel()
+    d = q1 - q0
+    dist = float(np.linalg.norm(d))
+    eps = leg.goal_radius
+    cap = min((dist - start_radius) / eps / _STRICT, goal_radius_cap / eps)
+    if not cap > 0 or dist == 0:
+        return []
+    g0 = np.asarray(leg.goal_center, dtype=float)
+    verts = q0 + start_radius * ball_vertices(leg.dim) - q1
+    offsets = (0.0,) if leg.dim == 1 else tuple(angle_offsets)
+    out = []
+    for off in offsets:
+        rot = _rotation(d, off)
+        body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
+        lmin = float(_gauge(body, verts).max()) * _STRICT
+        if not lmin < cap:
+            continue
+        if feasibility_only:
+            if free.scale_limit(q1, body, cap=lmin) >= lmin * _SHRINK:
+                offset = q1 - lmin * (rot @ g0)
+                return [Placement(group_index, Similarity.from_matrix(offset, lmin, rot),
+                                  lmin, lmin)]
+            continue
+        lmax = free.scale_limit(q1, body, cap=cap) * _SHRINK
+        if not lmax >= lmin:
+            continue
+        offset = q1 - lmax * (rot @ g0)
+        pl = Placement(group_index, Similarity.from_matrix(offset, lmax, rot), lmin, lmax)
+        # independent check of the placed domain, through its centre (defence in depth)
+        if not free.contains_domain(pl.domain(leg)):
+            continue
+        out.append(pl)
+    return out
+
+
+def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
+           cost: CostFn | None) -> tuple[float, int, str]:
+    """(value to minimise, chosen shape index, kind)."""
+    if cost is None:
+        area = group.leg.domain().area() * placement.transform.scale ** group.leg.dim
+        return -area, group.indices[0], "area"
+    y = placement.transform.to_canonical(start[None])
+    best = (math.inf, group.indices[0], "cost")
+    for i in group.indices:
+        v = float(np.asarray(cost(i, y)).ravel()[0])
+        if v < best[0]:
+            best = (v, i, "cost")
+    return best
+
+
+class _Path:
+    """A polyline with arc-length parametrisation."""
+
+    def __init__(self, pts: np.ndarray):
+        self.pts = pts
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        self.s = np.concatenate([[0.0], np.cumsum(seg)])
+        self.length = float(self.s[-1])
+
+    def at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self.length)
+        k = int(np.searchsorted(self.s, s, side="right") - 1)
+        k = min(max(k, 0), len(self.pts) - 2)
+        span = self.s[k + 1] - self.s[k]
+        t = 0.0 if span == 0 else (s - self.s[k]) / span
+        return self.pts[k] + t * (self.pts[k + 1] - self.pts[k])
+
+
+def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radius: float,
+             shapes: Sequence[CanonicalLeg], cost: CostFn | None = None, *,
+             max_goal_radius: float | None = None,
+             angle_offsets: Sequence[float] = (0.0,),
+             min_leg_length: float | None = None, scan_points: int = 24,
+             refine_steps: int = 8, max_legs: int = 1000
+             ) -> tuple[list[FittedLeg], np.ndarray]:
+    """Cut a collision-free path into legs and fit the maximal domain of each.
+
+    Parameters
+    ----------
+    free
+        The free space (1-, 2- or 3-D).
+    path
+        Polyline from the planner, ``(K, d)``; the start and goal are prepended or
+        appended when the path does not begin or end there.
+    start, goal
+        Mission start q₀ and goal q_N.
+    start_radius, goal_radius
+        r₀ (the start set G₀) and r_N (the required goal set).
+    shapes
+        Candidate canonical legs (one per table; duplicates by geometry are placed once).
+    cost
+        Optional ``cost(shape_index, canonical_points (N, d)) -> (N,)``, the expected
+        cost −log g; when given it is the objective (lowest at the start waypoint),
+        otherwise the area (largest).
+    max_goal_radius
+        r_max for intermediate goal sets; default ``DEFAULT_MAX_GOAL_FACTOR · r_N``.
+    angle_offsets
+        Extra rotations tried for every placement (radians).
+    min_leg_length
+        Shortest leg tried before giving up; default 1.05 · r_{i−1}.
+    scan_points, refine_steps
+        Candidate arc lengths per leg and bisection steps refining the chosen one.
+    max_legs
+        Safety bound on the number of legs.
+
+    Returns
+    -------
+    legs : list of FittedLeg
+    waypoints : numpy.ndarray
+        ``(N + 1, d)``: q₀ = start, ..., q_N = goal.
+
+    Raises
+    ------
+    GeometryError
+        When no shape fits somewhere along the path, even for the shortest legs.
+    """
+    dim = free.dim
+    q_start = np.asarray(start, dtype=float).reshape(dim)
+    q_goal = np.asarray(goal, dtype=float).reshape(dim)
+    pts = np.asarray(path, dtype=float).reshape(-1, dim)
+    if len(pts) == 0 or np.linalg.norm(pts[0] - q_start) > 1e-9:
+        pts = np.vstack([q_start, pts])
+    if np.linalg.norm(pts[-1] - q_goal) > 1e-9:
+        pts = np.vstack([pts, q_goal])
+    pts[0], pts[-1] = q_start, q_goal
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 0])
+    poly = _Path(pts[keep] if keep.sum() >= 2 else np.vstack([q_start, q_goal]))
+    for name, q in (("start", q_start), ("goal", q_goal)):
+        if not bool(free.is_free(q[None])[0]):
+            raise GeometryError(f"the {name} {tuple(np.round(q, 4))} is not in free space")
+    if start_radius <= 0 or goal_radius <= 0:
+        raise ValueError("start_radius and goal_radius must be > 0")
+    if np.linalg.norm(q_goal - q_start) <= start_radius:
+        raise GeometryError(
+            f"the goal {tuple(np.round(q_goal, 4))} lies in the start set (radius "
+            f"{start_radius:.3g}): the goal sets of a leg must be disjoint")
+    groups = dedupe_shapes(shapes)
+    if any(g.leg.dim != dim for g in groups):
+        raise ValueError(f"every shape must be {dim}-D")
+    r_max = DEFAULT_MAX_GOAL_FACTOR * goal_radius if max_goal_radius is None \
+        else float(max_goal_radius)
+
+    def best_placement(q0, r0, q1, rcap, final, any_only=False):
+        if rcap is None:
+            # intermediate: r_i ≤ r_max, and 2 r_i + r_N < |q_N − q_i| leaves the final
+            # leg room
+            room = 0.5 * (float(np.linalg.norm(q_goal - q1)) - goal_radius) / _STRICT
+            rcap = min(r_max, room)
+            if not rcap > 0:
+                return None
+        best = None
+        for gi, grp in enumerate(groups):
+            for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
+                                feasibility_only=any_only):
+                if any_only:
+                    return ((0.0, grp.indices[0], "any"), pl)
+                score = _score(pl, grp, q0, cost)
+                if best is None or score[0] < best[0][0]:
+                    best = (score, pl)
+        return best
+
+    # D(ℓ) ⊂ B(q_i, ℓ·radius(S)) must hold q_{i−1}: |q_i − q_{i−1}| < ℓ_cap·radius(S)
+    reach = max(r_max / g.leg.goal_radius * ConvexBody.make(
+        g.leg.semi_axes, g.leg.exponent, np.eye(dim), g.leg.goal_center).radius()
+        for g in groups)
+
+    legs: list[FittedLeg] = []
+    waypoints = [q_start]
+    q0, r0, s0 = q_start, float(start_radius), 0.0
+    while True:
+        if len(legs) >= max_legs:
+            raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
+                                "for the shapes")
+        found = None
+        if free.segment_free(q0, q_goal):
+            b = best_placement(q0, r0, q_goal, goal_radius, True)
+            if b is not None:
+                found = (poly.length, q_goal, b, True)
+        if found is None:
+            found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
+                                   scan_points, refine_steps, min_leg_length)
+        if found is None:
+            _raise_no_fit(free, groups, q0, r0)
+        s1, q1, (score, pl), final = found
+        grp = groups[pl.group]
+        legs.append(FittedLeg(
+            index=len(legs) + 1,
+            start_center=tuple(float(v) for v in q0),
+            start_radius=float(r0),
+            goal_center=tuple(float(v) for v in q1),
+            goal_radius=float(pl.transform.scale * grp.leg.goal_radius),
+            shape_index=int(score[1]),
+            transform=pl.transform,
+            domain=pl.domain(grp.leg),
+            objective=float(-score[0] if score[2] == "area" else score[0]),
+            objective_kind=score[2],
+        ))
+        waypoints.append(np.asarray(q1, dtype=float))
+        if final:
+            break
+        q0, r0, s0 = np.asarray(q1, dtype=float), legs[-1].goal_radius, s1
+    return legs, np.array(waypoints)
+
+
+def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
+                   refine_steps, min_leg_length):
+    """The farthest feasible intermediate waypoint along the path (see module doc)."""
+    remaining = poly.length - s0
+    if remaining <= 0:
+        return None
+    min_len = 1.05 * r0 if min_leg_length is None else float(min_leg_length)
+    grid = s0 + remaining * np.arange(1, scan_points + 1) / (scan_points + 1)
+    ladder = []
+    step = remaining / (scan_points + 1)
+    while step > min_len:
+        step *= 0.5
+        ladder.append(s0 + max(step, min_len))
+    cands = np.unique(np.concatenate([grid, ladder]))[::-1]
+
+    def feasible(s):
+        q = poly.at(s)
+        if np.linalg.norm(q - q0) <= r0 or np.linalg.norm(q - q0) >= reach:
+            return None
+        if not free.segment_free(q0, q):
+            return None
+        return best_placement(q0, r0, q, None, False, any_only=True)
+
+    hit = None
+    upper = poly.length
+    for s in cands:
+        b = feasible(float(s))
+        if b is not None:
+            hit = (float(s), b)
+            break
+        upper = float(s)
+    if hit is None:
+        return None
+    lo, hi = hit[0], upper
+    for _ in range(refine_steps):
+        mid = 0.5 * (lo + hi)
+        b = feasible(mid)
+        if b is not None:
+            lo = mid
+        else:
+            hi = mid
+    q = poly.at(lo)
+    full = best_placement(q0, r0, q, None, False)
+    if full is None:  # pragma: no cover - feasibility at ℓ_min implies a full placement
+        return None
+    return lo, q, full, False
+
+
+def _raise_no_fit(free, groups, q0, r0):
+    width = 2.0 * float(free.distance_to_obstacles(np.asarray(q0)[None])[0])
+    need = 2.0 * r0 + 2.0 * free.clearance
+    narrow = min(min(g.leg.semi_axes) for g in groups)
+    where = ", ".join(f"{v:.3g}" for v in np.ravel(q0))
+    raise GeometryError(
+        f"no domain fits the passage near ({where}): free width ≈ {width:.3g}, smallest "
+        f"shape needs more than {need:.3g} (its domain must hold the start set of radius "
+        f"{r0:.3g} with clearance {free.clearance:.3g} on both sides; narrowest shape "
+        f"has semi-axes ratio {narrow:.3g})")

@@ -1,0 +1,256 @@
+r"""Success-function tables of the stochastic car (paper eq. 7 with the car of eq. 15).
+
+The car dx = v cos θ dt, dy = v sin θ dt, dθ = ω dt + σ dW becomes, in canonical units
+(x = ℓ x̃, t = t̃/σ², κ = v/(σ² ℓ)), dx̃ = κ cos θ dt̃, dỹ = κ sin θ dt̃,
+dθ = β dt̃ + dW̃ with β = ω/σ². Its success probability solves
+
+.. math::
+
+    \kappa\cos\theta\,\partial_x g + \kappa\sin\theta\,\partial_y g
+    + \beta\,\partial_\theta g + \tfrac12\,\partial_{\theta\theta} g = 0
+    \ \text{in } (D\setminus G)\times S^1,
+    \qquad g = 1 \text{ on } \partial G \times S^1,
+
+and g = 0 where the drift leaves D (the diffusion is degenerate). Open loop β = 0 gives
+the table g; the optimal law is ω* = σ² ∂θ log g (eq. 5). Closed loop with the bounded
+input, β = sat_{ω_max/σ²}(∂θ log g), gives the success probability h of the saturated
+controller (DESIGN.md §2).
+
+:func:`solve_car` discretises with the monotone upwind Markov chain of
+:mod:`navtool.core.pde_car_scheme` (boundary crossings at their true positions) and
+solves it with :mod:`navtool.core.pde_car_solvers` (BiCGStab + multigrid V-cycle with
+line Gauss–Seidel smoothing by default), after a nested-iteration start from the grid
+2h whose difference from the fine solution is the error estimate.
+
+Accuracy (measured, see docs and the tests): the upwind chain converges at an observed
+order between 1/2 and 1 at fixed points (the crosswind numerical diffusion smears the
+paths that graze ∂G and ∂D, where g is discontinuous in the degenerate problem), so the
+two-grid difference underestimates the error; ``meta['error_estimate']`` is the
+difference divided by 2^{1/2} − 1 (the order-½ Richardson bound). See
+:func:`extrapolate_car` for a two-grid Richardson extrapolation.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import ndimage
+
+from navtool.core.grid import UniformGrid
+from navtool.core.pde_car_kernels import prolong_add
+from navtool.core.pde_car_scheme import DEFAULT_DIRECTIONS, CarScheme, assemble_car_scheme, car_grid
+from navtool.core.pde_car_solvers import coarsen_grid, solve_scheme
+from navtool.core.tables import CanonicalLeg, Table
+
+__all__ = ["solve_car", "extrapolate_car", "car_control", "saturated_turn_drift"]
+
+SCHEME = ("Kushner-Dupuis upwind Markov chain (x, y upwind, θ central), "
+          "boundary crossings at true positions")
+_ORDER_HALF = 1.0 / (np.sqrt(2.0) - 1.0)  # Richardson factor for an order-½ error
+_TINY = 1e-300
+
+
+def _check_leg(leg: CanonicalLeg) -> None:
+    if leg.model != "dubins" or leg.dim != 2:
+        raise ValueError("solve_car needs a 2-D car leg (model 'dubins')")
+
+
+def car_control(grid: UniformGrid, g: np.ndarray) -> np.ndarray:
+    """∂θ log g on the nodes by central differences of log g (periodic θ).
+
+    (log g_{k+1} − log g_{k−1}) / (2 h_θ): second order where g is smooth and
+    well defined where g is tiny (g is floored at 1e-300). Shape ``(1, *grid.shape)``.
+    """
+    lg = np.log(np.maximum(g, _TINY))
+    c = (np.roll(lg, -1, axis=2) - np.roll(lg, 1, axis=2)) / (2.0 * grid.spacing[2])
+    return c[None]
+
+
+def _extend(scheme: CarScheme, g: np.ndarray, control: np.ndarray):
+    r"""Extend g outside D and the control outside D \ Ḡ from the nearest unknown node.
+
+    g keeps 1 in Ḡ (exact); outside D it takes the nearest inside value, so
+    interpolation between a node inside and one outside stays accurate up to ∂D (g is
+    not 0 there for headings that point into D). The control takes the nearest
+    unknown node's value at every fixed node (per heading).
+    """
+    unknown = scheme.unknown
+    if not unknown.any():
+        return g, control
+    _, (ii, jj) = ndimage.distance_transform_edt(~unknown, return_indices=True)
+    g_ext = g[ii, jj, :]
+    c_ext = control[:, ii, jj, :]
+    outside = (~unknown) & (scheme.fixed == 0.0)
+    g = np.where(outside[:, :, None], g_ext, g)
+    control = np.where(unknown[None, :, :, None], control, c_ext)
+    return g, control
+
+
+def saturated_turn_drift(table: Table, bound: float) -> np.ndarray:
+    """Node array β = sat_bound(∂θ log g) for a closed-loop solve on ``table.grid``.
+
+    ``bound`` is the canonical bound ω_max/σ² (canonical time is σ² t).
+    """
+    return np.clip(table.control[0], -bound, bound)
+
+
+def _nested_start(leg, grid, turn_drift, tol, method, directions):
+    coarse = coarsen_grid(grid)
+    if coarse is None:
+        return None, None
+    beta = turn_drift
+    if beta is not None and not callable(beta):
+        beta = np.asarray(beta)[::2, ::2, :]
+    cs = assemble_car_scheme(leg, coarse, beta, directions=directions)
+    cr = solve_scheme(leg, cs, turn_drift=beta, tol=tol, method=method)
+    return cs, cr
+
+
+def solve_car(
+    leg: CanonicalLeg,
+    cells: int,
+    heading_cells: int,
+    *,
+    turn_drift=None,
+    tol: float = 1e-8,
+    method: str = "auto",
+    directions: int = DEFAULT_DIRECTIONS,
+) -> Table:
+    """Solve the car's success PDE on a canonical leg and return the table.
+
+    Parameters
+    ----------
+    leg
+        Canonical car leg: ``model == "dubins"``, κ = ``leg.kappa``, superellipse domain
+        with semi-axes (1, b), goal disk ``goal_center``, ``goal_radius``.
+    cells
+        Cells on x over [−1, 1] (even; multiples of 16 make the multigrid deepest).
+        y gets the same spacing (the least even number of cells covering [−b, b]).
+    heading_cells
+        Heading nodes n_θ at j·2π/n_θ (periodic).
+    turn_drift
+        Closed loop: canonical turn-rate drift β (callable on canonical states
+        ``(N, 3) -> (N,)`` or an array of the grid's shape), e.g.
+        :func:`saturated_turn_drift`. ``None``: the uncontrolled car (the table g).
+    tol
+        Relative residual ‖b − (I − P) g‖₂/‖b‖₂ of the normalised system.
+    method
+        ``"auto"`` (= ``"bicgstab"``), ``"bicgstab"``, ``"multigrid"``,
+        ``"gauss-seidel"`` or ``"direct"``.
+    directions
+        Transport directions of the chain (4: the classical axis upwind scheme; 16, the
+        default: each heading split between its two bracketing lattice directions of
+        max-norm ≤ 2, which cuts the crosswind numerical diffusion; see
+        :func:`navtool.core.pde_car_scheme.heading_stencil`).
+
+    Returns
+    -------
+    Table
+        ``g`` (0 ≤ g ≤ 1; 1 in Ḡ; outside D extended from inside), ``control`` of shape
+        ``(1, nx, ny, nθ)`` = ∂θ log g (canonical; ω* = σ² ∂θ log g), and ``meta`` with
+        scheme, solver, residual, iterations, sweeps, cells, heading_cells, kappa,
+        error_estimate (order-½ two-grid bound, see the module docstring),
+        error_estimate_method, seconds, closed_loop.
+
+    Raises
+    ------
+    SolverError
+        If the solver does not reach ``tol``.
+    """
+    _check_leg(leg)
+    t0 = time.perf_counter()
+    grid = car_grid(leg, cells, heading_cells)
+    beta = turn_drift
+    if beta is not None and not callable(beta):
+        beta = np.asarray(beta, dtype=float)
+    cs, cr = _nested_start(leg, grid, beta, tol, method, directions)
+    scheme = assemble_car_scheme(leg, grid, beta, directions=directions)
+    x0 = None
+    if cr is not None:
+        x0 = np.zeros(scheme.shape)
+        prolong_add(cr.g, scheme.unknown, x0)
+    result = solve_scheme(leg, scheme, turn_drift=beta, tol=tol, method=method, x0=x0)
+    g = np.clip(result.g, 0.0, 1.0)
+    error = {"max": float("nan"), "p90": float("nan"), "median": float("nan")}
+    if x0 is not None:
+        diff = np.abs(g - x0)[scheme.unknown]
+        error = {k: float(_ORDER_HALF * f(diff)) for k, f in
+                 (("max", np.max), ("p90", lambda a: np.quantile(a, 0.9)),
+                  ("median", np.median))}
+    control = car_control(grid, g)
+    g, control = _extend(scheme, g, control)
+    meta = {
+        "scheme": SCHEME,
+        "solver": result.solver,
+        "method": method,
+        "residual": float(result.residual),
+        "tol": float(tol),
+        "iterations": int(result.iterations),
+        "sweeps": int(result.sweeps),
+        "cells": int(cells),
+        "heading_cells": int(heading_cells),
+        "kappa": float(leg.kappa),
+        "directions": int(directions),
+        "error_estimate": error["p90"],
+        "error_estimate_max": error["max"],
+        "error_estimate_median": error["median"],
+        "error_estimate_method": (
+            "|g_h - g_2h| / (sqrt(2) - 1) over unknown nodes (90th percentile; max and "
+            "median also given): Richardson bound for the observed order 1/2"),
+        "seconds": time.perf_counter() - t0,
+        "closed_loop": turn_drift is not None,
+    }
+    return Table(leg, grid, g, control, meta)
+
+
+def extrapolate_car(
+    leg: CanonicalLeg, cells: int, heading_cells: int, *, tol: float = 1e-8,
+    method: str = "auto", directions: int = DEFAULT_DIRECTIONS,
+) -> Table:
+    """Two-grid Richardson extrapolation of the open-loop g for a first-order error.
+
+    Solves on the nested grids h and 2h (same headings) and returns, on the nodes of
+    the 2h grid (``cells/2`` cells), g* = clip(2 g_h − g_2h, 0, 1) (the error term A h
+    cancels), with the control recomputed from g*. ``meta['error_estimate']`` is the
+    90th percentile of |g* − g_h| over the unknown nodes (the correction applied).
+    Where the error is not first order (near the discontinuities of g at ∂D and ∂G)
+    the correction is not an improvement; the clip keeps the table valid.
+    """
+    _check_leg(leg)
+    if cells % 4:
+        raise ValueError("extrapolate_car needs cells divisible by 4")
+    t0 = time.perf_counter()
+    sols = []
+    for c in (cells, cells // 2):
+        grid = car_grid(leg, c, heading_cells)
+        s = assemble_car_scheme(leg, grid, directions=directions)
+        r = solve_scheme(leg, s, tol=tol, method=method)
+        sols.append((grid, s, r))
+    grid2, s2, r2 = sols[1]
+    g1 = sols[0][2].g[::2, ::2, :]
+    gs = np.clip(2.0 * g1 - r2.g, 0.0, 1.0)
+    gs = np.where(s2.unknown[:, :, None], gs, s2.initial())
+    corr = np.abs(gs - g1)[s2.unknown]
+    control = car_control(grid2, gs)
+    gs, control = _extend(s2, gs, control)
+    meta = {
+        "scheme": SCHEME + "; two-grid first-order Richardson extrapolation",
+        "solver": sols[0][2].solver,
+        "method": method,
+        "residual": max(float(r.residual) for _, _, r in sols),
+        "tol": float(tol),
+        "iterations": sum(int(r.iterations) for _, _, r in sols),
+        "sweeps": sum(int(r.sweeps) for _, _, r in sols),
+        "cells": int(cells // 2),
+        "solve_cells": [int(cells), int(cells // 2)],
+        "heading_cells": int(heading_cells),
+        "kappa": float(leg.kappa),
+        "directions": int(directions),
+        "weights": [2.0, -1.0],
+        "error_estimate": float(np.quantile(corr, 0.9)),
+        "error_estimate_method": "|g* - g_h| (correction applied), 90th percentile",
+        "seconds": time.perf_counter() - t0,
+        "closed_loop": False,
+    }
+    return Table(leg, grid2, gs, control, meta)

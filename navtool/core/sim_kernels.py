@@ -1,0 +1,727 @@
+"""Compiled kernels of the closed-loop Monte Carlo: random numbers, control, one path.
+
+Random numbers
+    xoshiro256** (Blackman & Vigna) for 64-bit words, one independent stream per block
+    of paths, and Doornik's 128-layer ziggurat (ZIGNOR, "An improved ziggurat method to
+    generate normal random samples", 2005) for standard normals: one 64-bit word per
+    normal in ~99% of draws (7 low bits pick the layer, the top 53 bits the abscissa).
+
+Paths
+    Each leg is simulated in its own canonical frame y = Rᵀ(x − o)/ℓ (the table's
+    frame); the map is applied once at every switch. For the integrator, with
+    Σ = σI, the canonical SDE is dy = Rᵀu/ℓ dt + (σ/ℓ) dW' with W' = RᵀW again a
+    Brownian motion, so simulating in the canonical frame is exact in law. For the car,
+    dx̃ = (v/ℓ) cos θ̃ dt, dθ̃ = ω dt + σ dW (θ̃ = θ − α).
+
+Boundary monitoring (DESIGN.md §4)
+    Integrator: the Euler–Maruyama path is checked at the steps only, which misses
+    excursions between steps and overstates success by O(√dt). Gobet–Menozzi: shift
+    each killing boundary towards the process by c₀·|nᵀΣ|·√dt with
+    c₀ = −ζ(1/2)/√(2π) ≈ 0.5826; here the domain shrinks and the goal grows by
+    δ = 0.5826·(σ/ℓ)·√dt (canonical units). Distance to the superellipse boundary is
+    taken to first order as (1 − F)/|∇F|. Car: the noise drives only θ, so nᵀΣ = 0 on
+    the walls and the shift vanishes; the position is piecewise linear in time, the
+    domain (p ≥ 2) and the goal disk are convex, and the crossing is located inside the
+    step exactly for the goal (segment–disk) and by linear interpolation of F for the
+    wall (a convex set cannot be left and re-entered along one segment).
+
+Interpolation
+    :func:`interp_fields` reproduces :func:`navtool.core.grid.interpolate_kernel`
+    operation by operation (same order, so the same floating-point numbers) without
+    allocating, so the kernel computes the control exactly as ``PlacedTable.input``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = [
+    "GM_CONSTANT",
+    "normal_fill",
+    "run_paths",
+    "control_world",
+    "SUCCESS",
+    "EXIT",
+    "TIMEOUT",
+    "NOT_STARTED",
+]
+
+#: Gobet–Menozzi boundary-shift constant −ζ(1/2)/√(2π).
+GM_CONSTANT = 0.5825971579390106
+
+NOT_STARTED = 0
+SUCCESS = 1
+EXIT = 2
+TIMEOUT = 3
+
+TWO_PI = 2.0 * np.pi
+
+
+def _ziggurat_tables(layers: int = 128, r: float = 3.442619855899,
+                     v: float = 9.91256303526217e-3) -> tuple[np.ndarray, np.ndarray]:
+    """Doornik's ZIGNOR tables: layer abscissae x_i and ratios x_{i+1}/x_i."""
+    x = np.zeros(layers + 1)
+    f = np.exp(-0.5 * r * r)
+    x[0] = v / f
+    x[1] = r
+    x[layers] = 0.0
+    for i in range(2, layers):
+        x[i] = np.sqrt(-2.0 * np.log(v / x[i - 1] + f))
+        f = np.exp(-0.5 * x[i] * x[i])
+    ratio = x[1:] / x[:-1]
+    return x, ratio
+
+
+_ZX, _ZR = _ziggurat_tables()
+_ZIG_R = 3.442619855899
+_TO_UNIT = 1.0 / 9007199254740992.0  # 2**-53
+
+
+@numba.njit(inline="always")
+def _rotl(x, k):
+    return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
+
+
+@numba.njit(inline="always")
+def next_u64(s):
+    """xoshiro256**: advance the 4-word state ``s`` in place and return a 64-bit word."""
+    s0 = s[0]
+    s1 = s[1]
+    s2 = s[2]
+    s3 = s[3]
+    result = _rotl(s1 * np.uint64(5), 7) * np.uint64(9)
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, 45)
+    s[0] = s0
+    s[1] = s1
+    s[2] = s2
+    s[3] = s3
+    return result
+
+
+@numba.njit(inline="always")
+def next_uniform(s):
+    """Uniform double in [0, 1) from the top 53 bits."""
+    return float(next_u64(s) >> np.uint64(11)) * _TO_UNIT
+
+
+@numba.njit
+def _normal_tail(s, negative):
+    # Marsaglia's tail method beyond R (Doornik's DRanNormalTail).
+    while True:
+        x = np.log(1.0 - next_uniform(s)) / _ZIG_R
+        y = np.log(1.0 - next_uniform(s))
+        if -2.0 * y >= x * x:
+            break
+    return x - _ZIG_R if negative else _ZIG_R - x
+
+
+@numba.njit(inline="always")
+def next_normal(s):
+    """Standard normal by the 128-layer ziggurat."""
+    while True:
+        w = next_u64(s)
+        i = np.int64(w & np.uint64(127))
+        u = 2.0 * (float(w >> np.uint64(11)) * _TO_UNIT) - 1.0
+        if abs(u) < _ZR[i]:
+            return u * _ZX[i]
+        if i == 0:
+            return _normal_tail(s, u < 0.0)
+        x = u * _ZX[i]
+        f0 = np.exp(-0.5 * (_ZX[i] * _ZX[i] - x * x))
+        f1 = np.exp(-0.5 * (_ZX[i + 1] * _ZX[i + 1] - x * x))
+        if f1 + next_uniform(s) * (f0 - f1) < 1.0:
+            return x
+
+
+@numba.njit(cache=True)
+def normal_fill(state, out):
+    """Fill ``out`` with standard normals from the stream ``state`` (4 uint64, updated)."""
+    for i in range(out.shape[0]):
+        out[i] = next_normal(state)
+
+
+@numba.njit(inline="always")
+def _axis(x, lower, spacing, count, periodic):
+    # one axis of grid.interpolate_kernel: (i, i + 1, t) with its clamping / wrapping
+    u = (x - lower) / spacing
+    if periodic:
+        i = int(np.floor(u))
+        t = u - i
+        i = i % count
+        return i, (i + 1) % count, t
+    if not (u > 0.0):  # also catches NaN
+        u = 0.0
+    top = count - 1.0
+    if u > top:
+        u = top
+    i = int(np.floor(u))
+    if i > count - 2:
+        i = count - 2
+    t = u - i
+    return i, i + 1, t
+
+
+@numba.njit(inline="always")
+def interp_fields(fields, off, ncell, nf, lower, spacing, count, periodic, leg, point, out):
+    """Multilinear interpolation by the rule of ``grid.interpolate_kernel``, allocation-free.
+
+    ``fields[off + f*ncell + flat]`` is field f at flat node index ``flat`` (C order);
+    ``lower[leg]`` etc. describe the grid (1 to 3 axes). The weights, the corner order
+    (corner bit k set = upper node on axis k, corners ascending) and the skipping of
+    zero weights are those of the reference kernel, so the sums are the same
+    floating-point numbers.
+    """
+    ndim = lower.shape[1]
+    for f in range(nf):
+        out[f] = 0.0
+    i0, j0, t0 = _axis(point[0], lower[leg, 0], spacing[leg, 0], count[leg, 0],
+                       periodic[leg, 0])
+    if ndim == 1:
+        w = 1.0 - t0
+        if w != 0.0:
+            for f in range(nf):
+                out[f] += w * fields[off + f * ncell + i0]
+        w = t0
+        if w != 0.0:
+            for f in range(nf):
+                out[f] += w * fields[off + f * ncell + j0]
+        return
+    i1, j1, t1 = _axis(point[1], lower[leg, 1], spacing[leg, 1], count[leg, 1],
+                       periodic[leg, 1])
+    if ndim == 2:
+        s0 = count[leg, 1]
+        for corner in range(4):
+            w = (t0 if corner & 1 else 1.0 - t0) * (t1 if corner & 2 else 1.0 - t1)
+            flat = (j0 if corner & 1 else i0) * s0 + (j1 if corner & 2 else i1)
+            if w != 0.0:
+                for f in range(nf):
+                    out[f] += w * fields[off + f * ncell + flat]
+        return
+    i2, j2, t2 = _axis(point[2], lower[leg, 2], spacing[leg, 2], count[leg, 2],
+                       periodic[leg, 2])
+    s1 = count[leg, 2]
+    s0 = count[leg, 1] * s1
+    for corner in range(8):
+        w = ((t0 if corner & 1 else 1.0 - t0) * (t1 if corner & 2 else 1.0 - t1)
+             * (t2 if corner & 4 else 1.0 - t2))
+        flat = ((j0 if corner & 1 else i0) * s0 + (j1 if corner & 2 else i1) * s1
+                + (j2 if corner & 4 else i2))
+        if w != 0.0:
+            for f in range(nf):
+                out[f] += w * fields[off + f * ncell + flat]
+
+
+@numba.njit(inline="always")
+def _level(y, semi, expo, pint, d):
+    # F(y) = Σ |y_k/a_k|^p (superellipse.py)
+    f = 0.0
+    for k in range(d):
+        t = abs(y[k] / semi[k])
+        if pint == 2:
+            f += t * t
+        elif pint == 4:
+            t2 = t * t
+            f += t2 * t2
+        elif pint > 0:
+            tp = 1.0
+            for _ in range(pint):
+                tp *= t
+            f += tp
+        else:
+            f += t**expo
+    return f
+
+
+@numba.njit(inline="always")
+def _grad_norm(y, semi, expo, d):
+    # |∇F|, ∂_k F = p |y_k/a_k|^{p-1} / a_k (up to sign)
+    s = 0.0
+    for k in range(d):
+        t = abs(y[k] / semi[k])
+        g = expo * t ** (expo - 1.0) / semi[k]
+        s += g * g
+    return np.sqrt(s)
+
+
+@numba.njit(inline="always")
+def _outside(y, semi, expo, pint, gmax, shift, d):
+    # Outside the domain shrunk by `shift` (first-order distance (1 - F)/|∇F|).
+    f = _level(y, semi, expo, pint, d)
+    if f >= 1.0:
+        return True
+    if shift <= 0.0:
+        return False
+    gap = 1.0 - f
+    if gap > shift * gmax:
+        return False
+    return gap < shift * _grad_norm(y, semi, expo, d)
+
+
+@numba.njit(inline="always")
+def _control(kind, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
+             g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx, idx1,
+             wts, strides):
+    """Canonical drift of the applied input; returns (cost rate, |u|, saturated)."""
+    ns = g_lower.shape[1]
+    for k in range(ns):
+        point[k] = y[k]
+    if kind == 1:
+        point[2] = y[2] % TWO_PI
+    interp_fields(fields, f_off[leg], f_ncell[leg], m, g_lower, g_spacing, g_count,
+                  g_periodic, leg, point, cvals)
+    s2 = sigma * sigma
+    if kind == 0:
+        ell = scale[leg]
+        n2 = 0.0
+        for k in range(d):
+            n2 += cvals[k] * cvals[k]
+        unorm = s2 * np.sqrt(n2) / ell
+        fac = 1.0
+        if saturate and bound < unorm:
+            fac = bound / max(unorm, 1e-300)
+        for k in range(d):
+            drift[k] = s2 * cvals[k] * fac / (ell * ell)
+        unorm *= fac
+        return 0.5 * unorm * unorm / s2, unorm, fac < 1.0
+    om = s2 * cvals[0]
+    sat = False
+    if saturate:
+        if om > bound:
+            om = bound
+            sat = True
+        elif om < -bound:
+            om = -bound
+            sat = True
+    drift[2] = om
+    return 0.5 * om * om / s2, abs(om), sat
+
+
+@numba.njit(inline="always")
+def _to_canonical(kind, d, leg, xw, y, offs, rot, scale, angle):
+    for k in range(d):
+        acc = 0.0
+        for j in range(d):
+            acc += (xw[j] - offs[leg, j]) * rot[leg, j, k]
+        y[k] = acc / scale[leg]
+    if kind == 1:
+        y[2] = (xw[2] - angle[leg]) % TWO_PI
+
+
+@numba.njit(inline="always")
+def _to_world(kind, d, leg, y, xw, offs, rot, scale, angle):
+    for j in range(d):
+        acc = 0.0
+        for k in range(d):
+            acc += rot[leg, j, k] * y[k]
+        xw[j] = offs[leg, j] + scale[leg] * acc
+    if kind == 1:
+        xw[2] = (y[2] + angle[leg]) % TWO_PI
+
+
+@numba.njit(cache=True)
+def control_world(kind, d, m, leg, states, offs, rot, scale, angle, fields, f_off, f_ncell,
+                  g_lower, g_spacing, g_count, g_periodic, sigma, bound, saturate, out):
+    """Applied world inputs at world states, by the kernel's own code path (for tests)."""
+    ns = g_lower.shape[1]
+    y = np.empty(ns)
+    point = np.empty(ns)
+    cvals = np.empty(m)
+    drift = np.zeros(ns)
+    idx = np.empty(ns, dtype=np.int64)
+    idx1 = np.empty(ns, dtype=np.int64)
+    strides = np.empty(ns, dtype=np.int64)
+    wts = np.empty(ns)
+    for p in range(states.shape[0]):
+        _to_canonical(kind, d, leg, states[p], y, offs, rot, scale, angle)
+        _control(kind, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
+                 g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx, idx1,
+                 wts, strides)
+        if kind == 0:
+            for j in range(d):
+                acc = 0.0
+                for k in range(d):
+                    acc += rot[leg, j, k] * drift[k]
+                out[p, j] = acc * scale[leg]
+        else:
+            out[p, 0] = drift[2]
+
+
+@numba.njit
+def _record(p, kind, d, m, leg, y, point, drift, offs, rot, scale, angle, t_now,
+            rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
+    # rec_meta[p] = (stride, tick); decimate by two when full.
+    ns = rec_states.shape[2]
+    cap = rec_t.shape[1]
+    if rec_count[p] >= cap:
+        half = cap // 2
+        for q in range(half):
+            for k in range(ns):
+                rec_states[p, q, k] = rec_states[p, 2 * q, k]
+            for k in range(m):
+                rec_inputs[p, q, k] = rec_inputs[p, 2 * q, k]
+            rec_t[p, q] = rec_t[p, 2 * q]
+            rec_leg[p, q] = rec_leg[p, 2 * q]
+        rec_count[p] = half
+        rec_meta[p, 0] *= 2
+    if rec_meta[p, 1] % rec_meta[p, 0] == 0:
+        q = rec_count[p]
+        _to_world(kind, d, leg, y, point, offs, rot, scale, angle)
+        for k in range(ns):
+            rec_states[p, q, k] = point[k]
+        if kind == 0:
+            for jj in range(d):
+                acc = 0.0
+                for k in range(d):
+                    acc += rot[leg, jj, k] * drift[k]
+                rec_inputs[p, q, jj] = acc * scale[leg]
+        else:
+            rec_inputs[p, q, 0] = drift[2]
+        rec_t[p, q] = t_now
+        rec_leg[p, q] = leg
+        rec_count[p] = q + 1
+    rec_meta[p, 1] += 1
+
+
+@numba.njit
+def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pint, gmax,
+                    goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell,
+                    fields, sigma, bound, controlled, saturate, dt, hold, cap, shift, bridge, t0,
+                    point, cvals, drift, idx, idx1, wts, strides,
+                    rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
+    """One integrator leg from canonical y (updated). Returns (outcome, steps, cost, umax, sat)."""
+    ell = scale[leg]
+    ampl = sigma / ell * np.sqrt(dt)
+    a0 = 1.0 / semi[leg, 0]
+    a1 = 1.0 / semi[leg, 1] if d > 1 else 0.0
+    a2 = 1.0 / semi[leg, 2] if d > 2 else 0.0
+    pe = expo[leg]
+    pi = pint[leg]
+    c0 = goal_c[leg, 0]
+    c1 = goal_c[leg, 1] if d > 1 else 0.0
+    c2 = goal_c[leg, 2] if d > 2 else 0.0
+    gr = goal_r[leg]
+    dlt = shift[leg]
+    grs = (gr + dlt) * (gr + dlt)
+    fthr = 1.0 - dlt * gmax[leg]
+    y0 = y[0]
+    y1 = y[1] if d > 1 else 0.0
+    y2 = y[2] if d > 2 else 0.0
+    r2 = (y0 - c0) ** 2 + (y1 - c1) ** 2 + (y2 - c2) ** 2
+    if r2 <= gr * gr:
+        return SUCCESS, 0, 0.0, 0.0, 0.0
+    f = _level(y, semi[leg], pe, pi, d)
+    if f >= 1.0:
+        return EXIT, 0, 0.0, 0.0, 0.0
+    # Brownian-bridge monitoring: between two steps at distances e0, e1 from a flat
+    # boundary the bridge crosses it with probability exp(-2 e0 e1 / (s^2 dt)),
+    # whatever the (frozen) drift; negligible (< 1e-14) beyond `near`.
+    inv_var = 2.0 / (ampl * ampl)
+    near = 5.0 * ampl
+    fnear = 1.0 - near * gmax[leg]
+    eg0 = np.sqrt(r2) - gr
+    ew0 = near
+    if f >= fnear:
+        ew0 = (1.0 - f) / max(_grad_norm(y, semi[leg], pe, d), 1e-300)
+    n_record = rec_count.shape[0]
+    steps = 0
+    countdown = 0
+    c_acc = 0.0
+    s_acc = 0.0
+    u_hi = 0.0
+    rate = 0.0
+    sat = False
+    b0 = 0.0
+    b1 = 0.0
+    b2 = 0.0
+    res = NOT_STARTED
+    while True:
+        if countdown == 0:
+            countdown = hold
+            if controlled:
+                y[0] = y0
+                if d > 1:
+                    y[1] = y1
+                if d > 2:
+                    y[2] = y2
+                rate, unorm, sat = _control(
+                    0, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
+                    g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx,
+                    idx1, wts, strides)
+                b0 = drift[0] * dt
+                b1 = drift[1] * dt if d > 1 else 0.0
+                b2 = drift[2] * dt if d > 2 else 0.0
+                if unorm > u_hi:
+                    u_hi = unorm
+            if p < n_record:
+                y[0] = y0
+                if d > 1:
+                    y[1] = y1
+                if d > 2:
+                    y[2] = y2
+                _record(p, 0, d, m, leg, y, point, drift, offs, rot, scale, angle,
+                        t0 + steps * dt, rec_states, rec_inputs, rec_t, rec_leg, rec_count,
+                        rec_meta)
+        countdown -= 1
+        steps += 1
+        y0 += b0 + ampl * next_normal(st)
+        if d > 1:
+            y1 += b1 + ampl * next_normal(st)
+        if d > 2:
+            y2 += b2 + ampl * next_normal(st)
+        c_acc += rate
+        if sat:
+            s_acc += dt
+        e0 = y0 - c0
+        e1 = y1 - c1
+        e2 = y2 - c2
+        r2 = e0 * e0 + e1 * e1 + e2 * e2
+        if r2 <= grs:
+            res = SUCCESS
+            break
+        if bridge:
+            eg1 = np.sqrt(r2) - gr
+            if eg0 < near and eg1 < near:
+                if next_uniform(st) < np.exp(-eg0 * eg1 * inv_var):
+                    res = SUCCESS
+                    break
+            eg0 = eg1
+        t0_ = abs(y0 * a0)
+        t1_ = abs(y1 * a1)
+        t2_ = abs(y2 * a2)
+        if pi == 2:
+            f = t0_ * t0_ + t1_ * t1_ + t2_ * t2_
+        elif pi == 4:
+            f = (t0_ * t0_) ** 2 + (t1_ * t1_) ** 2 + (t2_ * t2_) ** 2
+        else:
+            f = t0_**pe + t1_**pe + t2_**pe
+        if bridge:
+            if f >= 1.0:
+                res = EXIT
+                break
+            ew1 = near
+            if f >= fnear:
+                y[0] = y0
+                if d > 1:
+                    y[1] = y1
+                if d > 2:
+                    y[2] = y2
+                ew1 = (1.0 - f) / max(_grad_norm(y, semi[leg], pe, d), 1e-300)
+                if ew0 < near and ew1 < near:
+                    if next_uniform(st) < np.exp(-ew0 * ew1 * inv_var):
+                        res = EXIT
+                        break
+            ew0 = ew1
+        elif f >= fthr:
+            y[0] = y0
+            if d > 1:
+                y[1] = y1
+            if d > 2:
+                y[2] = y2
+            if _outside(y, semi[leg], pe, pi, gmax[leg], dlt, d):
+                res = EXIT
+                break
+        if steps >= cap:
+            res = TIMEOUT
+            break
+    if res == SUCCESS:
+        rr = np.sqrt(r2)
+        if rr > 0.0:
+            y0 = c0 + (y0 - c0) * (gr / rr)
+            y1 = c1 + (y1 - c1) * (gr / rr)
+            y2 = c2 + (y2 - c2) * (gr / rr)
+    y[0] = y0
+    if d > 1:
+        y[1] = y1
+    if d > 2:
+        y[2] = y2
+    return res, steps, c_acc * dt, u_hi, s_acc
+
+
+@numba.njit
+def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
+             goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell,
+             fields, sigma, speed, bound, controlled, saturate, dt, hold, cap, t0,
+             point, cvals, drift, idx, idx1, wts, strides,
+             rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
+    """One car leg from canonical (x, y, θ) (updated). Returns (outcome, time, cost, umax, sat)."""
+    ell = scale[leg]
+    ampl = sigma * np.sqrt(dt)
+    vdt = speed / ell * dt
+    a = semi[leg]
+    pe = expo[leg]
+    pi = pint[leg]
+    gx = goal_c[leg, 0]
+    gy = goal_c[leg, 1]
+    gr = goal_r[leg]
+    if (y[0] - gx) ** 2 + (y[1] - gy) ** 2 <= gr * gr:
+        return SUCCESS, 0.0, 0.0, 0.0, 0.0
+    if _level(y, a, pe, pi, 2) >= 1.0:
+        return EXIT, 0.0, 0.0, 0.0, 0.0
+    n_record = rec_count.shape[0]
+    steps = 0
+    countdown = 0
+    c_acc = 0.0
+    s_acc = 0.0
+    u_hi = 0.0
+    rate = 0.0
+    sat = False
+    om_dt = 0.0
+    frac = 1.0
+    res = NOT_STARTED
+    x0 = y[0]
+    y0 = y[1]
+    th0 = y[2]
+    while True:
+        if countdown == 0:
+            countdown = hold
+            if controlled:
+                rate, unorm, sat = _control(
+                    1, 2, 1, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
+                    g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx,
+                    idx1, wts, strides)
+                om_dt = drift[2] * dt
+                if unorm > u_hi:
+                    u_hi = unorm
+            if p < n_record:
+                _record(p, 1, 2, 1, leg, y, point, drift, offs, rot, scale, angle,
+                        t0 + steps * dt, rec_states, rec_inputs, rec_t, rec_leg, rec_count,
+                        rec_meta)
+        countdown -= 1
+        steps += 1
+        x0 = y[0]
+        y0 = y[1]
+        th0 = y[2]
+        dx = vdt * np.cos(th0)
+        dy = vdt * np.sin(th0)
+        th1 = th0 + om_dt + ampl * next_normal(st)
+        y[0] = x0 + dx
+        y[1] = y0 + dy
+        y[2] = th1
+        # first crossing of the goal circle along the chord
+        ox = x0 - gx
+        oy = y0 - gy
+        qa = dx * dx + dy * dy
+        qb = ox * dx + oy * dy
+        qc = ox * ox + oy * oy - gr * gr
+        sg = 2.0
+        disc = qb * qb - qa * qc
+        if disc >= 0.0 and qa > 0.0:
+            root = (-qb - np.sqrt(disc)) / qa
+            if 0.0 <= root <= 1.0:
+                sg = root
+        f1 = _level(y, a, pe, pi, 2)
+        sd = 2.0
+        if f1 >= 1.0:
+            y[0] = x0
+            y[1] = y0
+            f0 = _level(y, a, pe, pi, 2)
+            sd = (1.0 - f0) / (f1 - f0) if f1 > f0 else 1.0
+        if sg <= 1.0 and sg <= sd:
+            res = SUCCESS
+            frac = sg
+        elif sd <= 1.0:
+            res = EXIT
+            frac = sd
+        if res != NOT_STARTED:
+            y[0] = x0 + frac * dx
+            y[1] = y0 + frac * dy
+            y[2] = th0 + frac * (th1 - th0)
+            c_acc += rate * frac
+            if sat:
+                s_acc += dt * frac
+            break
+        c_acc += rate
+        if sat:
+            s_acc += dt
+        if steps >= cap:
+            res = TIMEOUT
+            break
+    return res, (steps - 1 + frac) * dt, c_acc * dt, u_hi, s_acc
+
+
+@numba.njit(parallel=True, cache=True)
+def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
+              offs, rot, scale, angle, semi, expo, pint, gmax, goal_c, goal_r,
+              g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell, fields,
+              sigma, speed, bound, controlled, saturate, dt, hold, cap_steps, shift, bridge,
+              outcome, time, cost, umax, sat_time, arrival, final_leg,
+              rec_states, rec_inputs, rec_t, rec_leg, rec_count):
+    """Simulate ``starts.shape[0]`` paths of the switched closed loop (see module notes).
+
+    Paths are split into blocks of ``block`` consecutive paths; block b draws from the
+    stream ``seeds[b]`` and runs its paths one after another, so results do not depend
+    on the number of threads. Outputs are written in place, indexed [path, leg].
+    """
+    n_paths = starts.shape[0]
+    ns = starts.shape[1]
+    nblocks = seeds.shape[0]
+    rec_meta = np.ones((rec_count.shape[0], 2), dtype=np.int64)
+    for r in range(rec_count.shape[0]):
+        rec_meta[r, 1] = 0
+    for b in numba.prange(nblocks):
+        st = seeds[b].copy()
+        y = np.zeros(max(ns, 3))
+        xw = np.empty(ns)
+        point = np.empty(max(ns, 3))
+        cvals = np.empty(m)
+        drift = np.zeros(max(ns, 3))
+        idx = np.empty(ns, dtype=np.int64)
+        idx1 = np.empty(ns, dtype=np.int64)
+        strides = np.empty(ns, dtype=np.int64)
+        wts = np.empty(ns)
+        for j in range(block):
+            p = b * block + j
+            if p >= n_paths:
+                break
+            for k in range(ns):
+                xw[k] = starts[p, k]
+            leg = first_leg
+            t_mission = 0.0
+            while True:
+                final_leg[p] = leg
+                _to_canonical(kind, d, leg, xw, y, offs, rot, scale, angle)
+                for k in range(drift.shape[0]):
+                    drift[k] = 0.0
+                if kind == 0:
+                    res, steps, c_leg, u_leg, s_leg = _leg_integrator(
+                        p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
+                        gmax, goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic,
+                        f_off, f_ncell, fields, sigma, bound, controlled, saturate, dt,
+                        hold, cap_steps[leg], shift, bridge, t_mission, point, cvals, drift,
+                        idx,
+                        idx1, wts, strides, rec_states, rec_inputs, rec_t, rec_leg,
+                        rec_count, rec_meta)
+                    t_leg = steps * dt
+                else:
+                    res, t_leg, c_leg, u_leg, s_leg = _leg_car(
+                        p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
+                        goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off,
+                        f_ncell, fields, sigma, speed, bound, controlled, saturate, dt,
+                        hold, cap_steps[leg], t_mission, point, cvals, drift, idx, idx1,
+                        wts, strides, rec_states, rec_inputs, rec_t, rec_leg, rec_count,
+                        rec_meta)
+                outcome[p, leg] = res
+                time[p, leg] = t_leg
+                cost[p, leg] = c_leg
+                umax[p, leg] = u_leg
+                sat_time[p, leg] = s_leg
+                t_mission += t_leg
+                if res != SUCCESS:
+                    break
+                _to_world(kind, d, leg, y, xw, offs, rot, scale, angle)
+                for k in range(ns):
+                    arrival[p, leg, k] = xw[k]
+                if leg >= last_leg:
+                    break
+                leg += 1
+        seeds[b, 0] = st[0]
+        seeds[b, 1] = st[1]
+        seeds[b, 2] = st[2]
+        seeds[b, 3] = st[3]

@@ -1,0 +1,131 @@
+"""certify() on a 1-D two-leg mission whose every number is known exactly.
+
+Legs: the exact interval table (D = (−1, 1), G = [0.3, 0.5] canonical), placed at 0 and
+at 0.8, σ = 0.5, |u| ≤ 0.5: leg 1 from −0.4 always arrives at 0.3 (paths are continuous),
+which is leg 2's worst start on ∂G_1 = {0.3, 0.5}; so the end-to-end mission success
+equals the product of the legs' worst-start successes, each given exactly by the
+scale-function quadrature of the saturated drift (tests/test_simulate.py). Thresholds:
+exact 99.9 % Clopper–Pearson intervals, or the certificate's own stated confidence.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_simulate import interval_table, placed_1d, scale_quadrature
+
+from navtool.core.certification import boundary_candidates, certify
+from navtool.core.grid import UniformGrid
+from navtool.core.tables import CanonicalLeg, PlacedTable, Table
+
+SIGMA, BOUND, X0 = 0.5, 0.5, -0.4
+RATE = 2500.0  # with dt = 4e-4 one step per control period: the drift is continuous
+
+
+@pytest.fixture(scope="module")
+def mission():
+    table = interval_table(100)
+    legs = [placed_1d(table, SIGMA, BOUND), placed_1d(table, SIGMA, BOUND, offset=0.8)]
+    h1, _ = scale_quadrature(table, SIGMA, BOUND, X0)
+    h2_worst, _ = scale_quadrature(table, SIGMA, BOUND, 0.3 - 0.8)
+    h2_other, _ = scale_quadrature(table, SIGMA, BOUND, 0.5 - 0.8)
+    return legs, table, (h1, h2_worst, h2_other)
+
+
+def exact_h_table(table: Table, nodes: int = 201) -> Table:
+    """h of the saturated law on a fine grid by quadrature: an exact closed-loop 'grid'."""
+    leg = table.leg
+    grid = UniformGrid((-1.0,), (2.0 / (nodes - 1),), (nodes,), (False,))
+    x = grid.axis(0)
+    lo_goal = leg.goal_center[0] - leg.goal_radius
+    hi_goal = leg.goal_center[0] + leg.goal_radius
+    h = np.array([scale_quadrature(table, SIGMA, BOUND, v, n=20_001)[0]
+                  if -1.0 < v < lo_goal else (1.0 if lo_goal <= v <= hi_goal else np.nan)
+                  for v in x])
+    h = np.where(np.isnan(h), 0.0, h)  # right side not needed: starts are on the left
+    return Table(CanonicalLeg("single-integrator", 1, (1.0,), 2.0, leg.goal_center,
+                              leg.goal_radius), grid, h, np.zeros((1, nodes)),
+                 {"id": "exact-h", "solver": "quadrature"})
+
+
+def test_certificate_numbers_against_exact(mission):
+    legs, table, (h1, h2w, h2o) = mission
+    calls = []
+    cert = certify(legs, [X0], control_rate=RATE, paths=1500, seed=21, confidence=0.99,
+                   closed_loop_grid=lambda placed: exact_h_table(table),
+                   progress=lambda done, total: calls.append((done, total)))
+    assert 0.3 < h1 < 0.99 and 0.3 < h2w < h2o < 0.999  # a non-trivial mission
+    m = cert.mission
+    exact = h1 * h2w
+    assert m.trials == 1500
+    # end-to-end interval at the certificate's 99 % (fixed seed: a deterministic check)
+    assert m.lower <= exact <= m.upper
+    # per-leg worst-start estimates and the leg-2 worst candidate
+    leg1, leg2 = cert.legs
+    assert leg1.worst_start.lower <= h1 <= leg1.worst_start.upper
+    assert leg2.worst_start_state == [pytest.approx(0.3)]
+    assert leg2.worst_start.lower <= h2w <= leg2.worst_start.upper
+    # (a) from the arrivals: leg 2 starts at 0.3 in every successful path
+    assert leg2.from_arrivals.lower <= h2w <= leg2.from_arrivals.upper
+    # rigorous bound: below the exact product, and not vacuous
+    assert cert.mission_lower_bound <= exact
+    assert cert.mission_lower_bound > exact - 0.12
+    assert cert.bound_confidence == pytest.approx(0.99)
+    # grid numbers: the injected exact h at the candidates
+    assert leg2.grid["success_worst_candidate"] == pytest.approx(h2w, abs=2e-3)
+    assert leg1.grid["success_at_candidates"][0] == pytest.approx(h1, abs=2e-3)
+    # cost and time statistics are populated and consistent
+    assert leg1.cost["mean"] > 0 and leg1.time_to_goal["q50"] <= leg1.time_to_goal["q99"]
+    assert 0.0 < leg1.saturated_share <= 1.0
+    assert leg1.max_input == pytest.approx(BOUND)
+    # progress: monotone and ending at the total
+    assert calls and all(b[0] >= a[0] for a, b in zip(calls, calls[1:], strict=False))
+    assert calls[-1][0] == calls[-1][1]
+    json.dumps(cert.to_json())
+
+
+def test_same_certificate_on_one_and_two_workers(mission):
+    legs, _, _ = mission
+    a, b = (certify(legs, [X0], control_rate=RATE, paths=300, seed=5, confidence=0.95,
+                    workers=w).to_json() for w in (1, 2))
+    assert a == b
+
+
+def test_require_pass_and_fail_with_early_stop(mission):
+    legs, _, (h1, h2w, _) = mission
+    exact = h1 * h2w
+    easy = certify(legs, [X0], control_rate=RATE, paths=4096, seed=3, confidence=0.95,
+                   require=exact / 2, looks=4)
+    assert easy.decision == "PASS"
+    assert easy.paths_used < 4096 * 3  # stopped before the last look
+    hard = certify(legs, [X0], control_rate=RATE, paths=4096, seed=4, confidence=0.95,
+                   require=min(1.0, exact + 0.25), looks=4)
+    assert hard.decision == "FAIL"
+    assert hard.mission_lower_bound < hard.required
+
+
+def test_boundary_candidates_lie_on_the_goal_sphere():
+    from test_simulate import annulus_table
+
+    from navtool.core.models import SingleIntegrator
+    from navtool.core.transforms import Similarity
+
+    placed = PlacedTable(annulus_table(20), Similarity.from_angle((1.0, 1.0), 2.0, 0.5),
+                         SingleIntegrator(2, 1.0))
+    c, r = placed.goal()
+    pts = boundary_candidates(placed)
+    np.testing.assert_allclose(np.linalg.norm(pts - c, axis=1), r)
+    assert pts.shape == (16, 2)
+
+
+def test_with_the_project_closed_loop_solver(mission):
+    closed_loop = pytest.importorskip("navtool.core.closed_loop")
+    legs, table, (h1, h2w, _) = mission
+    cert = certify(legs[:1], [X0], control_rate=RATE, paths=256, seed=1, confidence=0.95,
+                   closed_loop_grid=lambda p: closed_loop.closed_loop_table(p, cells=200))
+    grid = cert.legs[0].grid
+    # first-order upwind scheme at h = 0.01: within 0.02 of the exact h (its own
+    # Richardson estimate is recorded in the table's meta)
+    assert grid["success_at_candidates"][0] == pytest.approx(h1, abs=0.02)
