@@ -52,7 +52,8 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-__all__ = ["CheckReport", "check_plan", "assert_plan_ok", "superellipse_boundary"]
+__all__ = ["CheckReport", "check_plan", "assert_plan_ok", "leg_margins",
+           "superellipse_boundary"]
 
 #: Points on each goal/start circle tested against F < 1.
 CIRCLE_SAMPLES = 720
@@ -419,6 +420,13 @@ def _check_tables(plan: dict, rep: CheckReport, tables_dir) -> None:
         if not (np.allclose(gc, leg["goal"]["center"], rtol=0, atol=1e-9 * scale)
                 and math.isclose(gr, leg["goal"]["radius"], rel_tol=1e-9)):
             bad(f"legs[{i}]: the placed table's goal set differs from the plan's")
+
+
+def leg_margins(plan: dict, mission, spacing: float) -> list[float]:
+    """Per leg of a 2-D plan: min over ∂D_i samples of (distance to obstacles − c)."""
+    obs = _Obstacles2D.of_mission(mission)
+    return [float(obs.distance(superellipse_boundary(leg["domain"], spacing)).min())
+            - obs.clearance for leg in plan["legs"]]
 
 
 def assert_plan_ok(plan: dict, mission, **kwargs) -> CheckReport:

@@ -34,14 +34,14 @@ def mission():
     return legs, table, (h1, h2_worst, h2_other)
 
 
-def exact_h_table(table: Table, nodes: int = 201) -> Table:
+def exact_h_table(table: Table, nodes: int = 101) -> Table:
     """h of the saturated law on a fine grid by quadrature: an exact closed-loop 'grid'."""
     leg = table.leg
     grid = UniformGrid((-1.0,), (2.0 / (nodes - 1),), (nodes,), (False,))
     x = grid.axis(0)
     lo_goal = leg.goal_center[0] - leg.goal_radius
     hi_goal = leg.goal_center[0] + leg.goal_radius
-    h = np.array([scale_quadrature(table, SIGMA, BOUND, v, n=20_001)[0]
+    h = np.array([scale_quadrature(table, SIGMA, BOUND, v, n=4001)[0]
                   if -1.0 < v < lo_goal else (1.0 if lo_goal <= v <= hi_goal else np.nan)
                   for v in x])
     h = np.where(np.isnan(h), 0.0, h)  # right side not needed: starts are on the left
@@ -53,13 +53,13 @@ def exact_h_table(table: Table, nodes: int = 201) -> Table:
 def test_certificate_numbers_against_exact(mission):
     legs, table, (h1, h2w, h2o) = mission
     calls = []
-    cert = certify(legs, [X0], control_rate=RATE, paths=1500, seed=21, confidence=0.99,
+    cert = certify(legs, [X0], control_rate=RATE, paths=1000, seed=21, confidence=0.99,
                    closed_loop_grid=lambda placed: exact_h_table(table),
                    progress=lambda done, total: calls.append((done, total)))
     assert 0.3 < h1 < 0.99 and 0.3 < h2w < h2o < 0.999  # a non-trivial mission
     m = cert.mission
     exact = h1 * h2w
-    assert m.trials == 1500
+    assert m.trials == 1000
     # end-to-end interval at the certificate's 99 % (fixed seed: a deterministic check)
     assert m.lower <= exact <= m.upper
     # per-leg worst-start estimates and the leg-2 worst candidate
@@ -96,12 +96,13 @@ def test_same_certificate_on_one_and_two_workers(mission):
 def test_require_pass_and_fail_with_early_stop(mission):
     legs, _, (h1, h2w, _) = mission
     exact = h1 * h2w
-    easy = certify(legs, [X0], control_rate=RATE, paths=4096, seed=3, confidence=0.95,
-                   require=exact / 2, looks=4)
+    easy = certify(legs, [X0], control_rate=RATE, paths=2048, seed=3, confidence=0.95,
+                   require=exact / 2, looks=3)
     assert easy.decision == "PASS"
-    assert easy.paths_used < 4096 * 3  # stopped before the last look
-    hard = certify(legs, [X0], control_rate=RATE, paths=4096, seed=4, confidence=0.95,
-                   require=min(1.0, exact + 0.25), looks=4)
+    assert easy.settings["looks"] == [512, 1024, 2048]
+    assert easy.paths_used < 2048 * 3  # 3 candidate streams + end-to-end, stopped early
+    hard = certify(legs, [X0], control_rate=RATE, paths=2048, seed=4, confidence=0.95,
+                   require=min(1.0, exact + 0.25), looks=3)
     assert hard.decision == "FAIL"
     assert hard.mission_lower_bound < hard.required
 

@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import annulus_table
+
 from navtool.cli.main import cli
 from navtool.io.table_file import save_table
 

@@ -351,3 +351,22 @@ def test_angle_offsets_never_lose_and_can_win():
         assert free.contains_domain(p.domain(grp.leg))
         np.testing.assert_allclose(p.transform.to_world(np.array([[0.5, 0.0]]))[0], goal,
                                    rtol=0, atol=1e-12)
+
+
+def test_max_leg_cost_shortens_legs():
+    free = FreeSpace2D(BOX, [], [], 0.1)
+    shapes = shapes_2d()
+
+    def cost(i, y):  # grows with the canonical distance from the goal centre
+        return 4.0 * np.linalg.norm(y - np.asarray(shapes[i].goal_center), axis=1)
+
+    path = np.array([[1.0, 5.0], [9.0, 5.0]])
+    free_legs, _ = fit_legs(free, path, path[0], path[1], 0.1, 0.2, shapes, cost=cost)
+    assert max(leg.objective for leg in free_legs) > 4.0
+    bounded, wps = fit_legs(free, path, path[0], path[1], 0.1, 0.2, shapes, cost=cost,
+                            max_leg_cost=4.0)
+    assert all(leg.objective <= 4.0 for leg in bounded)
+    assert len(bounded) > len(free_legs)
+    check_legs(free, bounded, wps, path[0], path[1], 0.1, 0.2, 0.4, np.zeros((0, 2)))
+    with pytest.raises(ValueError, match="cost function"):
+        fit_legs(free, path, path[0], path[1], 0.1, 0.2, shapes, max_leg_cost=1.0)

@@ -401,3 +401,37 @@ def test_segment_box_distance_is_the_exact_minimum():
         bound = np.linalg.norm(q - p) / (2 * n)
         assert np.all(exact <= sampled + 1e-12)
         assert np.all(exact >= sampled - bound - 1e-12)
+
+
+def test_margin_of_round_domains_is_the_exact_distance():
+    # for a disk/ball D = B(z, R), dist(D, K) = dist(z, K) − R exactly: the dual bound
+    # must reach it. Tolerance: 2-D rounding (1e-12); 3-D, the tangent-plane search
+    # stops at ~1e-11 rad and is first order at box edges and corners (1e-9).
+    from navtool.core.geometry import _point_box_distance
+
+    rng = np.random.default_rng(12)
+    poly = shapely.Polygon([(4, 4), (6, 4.5), (5.5, 6), (4.2, 5.5)])
+    free2 = FreeSpace2D(BOX, [((2.0, 8.0), 0.5)], [poly], 0.1)
+    lo, hi = np.array([4.0, 4.0, 4.0]), np.array([6.0, 5.0, 7.0])
+    free3 = FreeSpace3D((0, 0, 0), (10, 10, 10), [((2.0, 8.0, 2.0), 0.5)],
+                        [(tuple(lo), tuple(hi))], 0.1)
+    checked = 0
+    for _ in range(60):
+        z = rng.uniform(1.0, 9.0, 2)
+        d = min(shapely.distance(poly, shapely.Point(z)), z.min(), (10 - z).min(),
+                np.linalg.norm(z - [2.0, 8.0]) - 0.5)
+        if d > 0.4 and not poly.contains(shapely.Point(z)):
+            r = float(rng.uniform(0.1, d - 0.2))
+            m = free2.domain_margin(Superellipse.make(tuple(z), (r, r), 2.0))
+            assert abs(m - (d - r - 0.1)) < 1e-12
+            checked += 1
+        z = rng.uniform(1.0, 9.0, 3)
+        d = min(_point_box_distance(z[None], lo[None], hi[None])[0, 0], z.min(),
+                (10 - z).min(), np.linalg.norm(z - [2.0, 8.0, 2.0]) - 0.5)
+        if d > 0.4:
+            r = float(rng.uniform(0.1, d - 0.2))
+            m = free3.domain_margin(Superellipse.make(tuple(z), (r, r, r), 2.0,
+                                                      rotation=np.eye(3)))
+            assert -1e-12 < (d - r - 0.1) - m < 1e-9
+            checked += 1
+    assert checked >= 60

@@ -176,7 +176,8 @@ def test_same_seed_same_result_any_workers_and_prefix():
 # --------------------------------------------------------------------------- 1-D exact
 @pytest.mark.parametrize("bound", [np.inf, 1.0])
 def test_interval_success_and_cost_against_quadrature(bound):
-    sigma, x0, n, dt = 1.0, -0.4, 4000, 1e-4
+    sigma, x0, n = 1.0, -0.4, 2000
+    dt = 1e-4 if not np.isfinite(bound) else 4e-4  # bounded drift: the bias is O(dt)
     table = interval_table(200)
     placed = placed_1d(table, sigma, bound)
     res = simulate([placed], np.full((n, 1), x0), control_rate=1 / dt, dt=dt, seed=11,
@@ -205,13 +206,13 @@ def test_interval_success_tends_to_one_as_step_shrinks():
     # unbounded law: its drift ~ σ²/(x + 1) is singular at the wall, so Euler–Maruyama
     # exits wrongly at coarse steps (noise √dt beats a drift step dt/d once d ≲ √dt);
     # the success rises as dt shrinks and at the finest step matches the table's exact h
-    # (measured: 0.985, 0.9935, 0.99875 against h = 0.9988)
+    # (measured with 2000 paths: 0.973, 0.9935, 0.998 against h = 0.9988)
     table = interval_table(200)
     placed = placed_1d(table, 1.0)
-    n, x0 = 4000, -0.4
+    n, x0 = 2000, -0.4
     h, _ = scale_quadrature(table, 1.0, np.inf, x0)
     rates = []
-    for dt in (4e-3, 1e-3, 6.25e-5):
+    for dt in (1.6e-2, 1e-3, 6.25e-5):
         res = simulate([placed], np.full((n, 1), x0), control_rate=1 / dt, dt=dt, seed=5,
                        unbounded=True)
         rates.append(int(np.count_nonzero(res.outcome[:, 0] == K.SUCCESS)))

@@ -3,8 +3,8 @@ import zipfile
 
 import numpy as np
 import pytest
-
 from conftest import annulus_table
+
 from navtool.errors import TableError
 from navtool.io.table_file import load_table, save_table, table_bytes
 

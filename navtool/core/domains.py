@@ -16,12 +16,13 @@ paper eq. (13) are an interval of scales:
   ℓ ≤ ℓ_free, computed directly as min over obstacle pieces of max_u N_K(u)/s(u)
   (a rigorous lower bound of the true limit; no bisection needed);
 * closure(G_{i−1}) ⊂ D: ℓ ≥ ℓ_min, the largest gauge of the vertices of a polygon
-  (polytope) that contains the ball — a regular 128-gon of circumradius
-  r/cos(π/128) in 2-D, a hull of 800 sphere points scaled by its inradius in 3-D,
-  the two end points in 1-D. F is convex, so those vertices inside D put the whole
-  ball inside. Each gauge is found by Newton's method along its ray (certified by
-  a check just inside, bisection as fallback), rounded up, then multiplied by
-  (1 + 1e−9) for the strict inclusion of the closure;
+  (polytope) that contains the ball — a regular 96-gon of circumradius
+  r/cos(π/96) (5.4e−4 r beyond the ball) in 2-D, a hull of 800 sphere points scaled
+  by its inradius in 3-D, the two end points in 1-D. F is convex, so those vertices
+  inside D put the whole ball inside. Each gauge is found along its ray (closed form
+  for p = 2, Newton's method otherwise; certified by a check just inside, bisection
+  as fallback), rounded up, then multiplied by (1 + 1e−9) for the strict inclusion of
+  the closure;
 * closure(G_{i−1}) ∩ closure(G_i) = ∅: ℓ < (|q_i − q_{i−1}| − r_{i−1})/ε;
 * ℓε ≤ r_N on the final leg (whose waypoint is the mission goal itself) and
   ℓε ≤ r_max on intermediate legs; the default r_max = 2·r_N
@@ -57,7 +58,9 @@ tried far to near, then refined by ``refine_steps`` bisection steps toward the n
 down to ``min_leg_length`` (default 1.05·r_{i−1}); if still nothing fits a
 :class:`navtool.errors.GeometryError` names the place, the local free width and what
 the smallest shape needs. An intermediate waypoint must also stay farther than
-2 r_i + r_N from the goal, so the final leg cannot be left without room.
+2 r_i + r_N from the goal, so the final leg cannot be left without room. Optionally
+(``max_leg_cost``) a placement is acceptable only when its expected cost at the start
+waypoint is bounded, which trades more legs for cheaper ones.
 """
 
 from __future__ import annotations
@@ -207,13 +210,13 @@ def dedupe_shapes(shapes: Sequence[CanonicalLeg]) -> list[ShapeGroup]:
 def ball_vertices(dim: int) -> np.ndarray:
     """Vertices of a polytope that contains the closed unit ball, ``(M, dim)``.
 
-    1-D: ±1 (exact). 2-D: the regular 128-gon of circumradius 1/cos(π/128). 3-D: the
+    1-D: ±1 (exact). 2-D: the regular 96-gon of circumradius 1/cos(π/96). 3-D: the
     convex hull of 800 Fibonacci points on the sphere, scaled by 1/inradius.
     """
     if dim == 1:
         return np.array([[-1.0], [1.0]])
     if dim == 2:
-        m = 128
+        m = 96
         t = (np.arange(m) + 0.5) * (2 * np.pi / m)
         return np.column_stack([np.cos(t), np.sin(t)]) / math.cos(math.pi / m)
     from scipy.spatial import ConvexHull
@@ -233,8 +236,9 @@ def _gauge(body: ConvexBody, w: np.ndarray) -> np.ndarray:
     """Upper bounds on the gauge γ(w) = inf{ℓ > 0 : w ∈ ℓS} of S = R(D₀ − g₀).
 
     Along the ray y(σ) = g₀ + σ Rᵀw the convex level φ(σ) = F₀(y(σ)) − 1 is negative at
-    0 and crosses 0 once, at σ* = 1/γ. Newton's method from a point beyond the root
-    decreases monotonically to σ* (φ convex); stepping 1e−12 below the last iterate and
+    0 and crosses 0 once, at σ* = 1/γ. For p = 2 the root is closed form; otherwise
+    Newton's method from a point beyond the root (where some |y_k| = 1) decreases
+    monotonically to σ* (φ convex). Stepping 1e−12 below the result and
     checking φ < 0 there certifies σ_lo ≤ σ*, hence γ ≤ 1/σ_lo. Where the check fails,
     bisection (56 halvings) takes over.
     """
@@ -248,15 +252,24 @@ def _gauge(body: ConvexBody, w: np.ndarray) -> np.ndarray:
     p = 2.0 if body.dim == 1 else body.exponent
     v = (w[nz] @ r) / a  # direction in scaled body coordinates
     g_s = g / a
-    sig = np.full(len(v), 2.0 * body.radius()) / norm[nz]
-    for _ in range(40):
+    if p == 2.0:
+        # |g + σv|² = 1: the positive root in closed form
+        vv = np.sum(v * v, axis=1)
+        gv = v @ g_s
+        sig = (-gv + np.sqrt(np.maximum(gv * gv - vv * (g_s @ g_s - 1.0), 0.0))) / vv
+    else:
+        # |g_k + σ v_k| < 1 for every k inside D₀: a start beyond the root
+        with np.errstate(divide="ignore"):
+            sig = np.min(np.where(v != 0, (1.0 - g_s * np.sign(v)) / np.abs(v), np.inf),
+                         axis=1)
+    for _ in range(0 if p == 2.0 else 40):
         y = g_s + sig[:, None] * v
         ay = np.abs(y)
         phi = np.sum(ay**p, axis=1) - 1.0
         dphi = np.sum(p * ay ** (p - 1) * np.sign(y) * v, axis=1)
         step = np.where(dphi > 0, phi / np.where(dphi > 0, dphi, 1.0), 0.0)
         sig = sig - step
-        if np.all(np.abs(step) <= 1e-15 * sig):
+        if np.all(np.abs(step) <= 1e-14 * sig):
             break
     lo = sig * (1.0 - 1e-12)
     ok = body.level(lo[:, None] * w[nz]) < 1.0
@@ -338,12 +351,12 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
         if not lmin < cap:
             continue
         if feasibility_only:
-            if free.scale_limit(q1, body, cap=lmin) >= lmin * _SHRINK:
+            if free.scale_limit(q1, body, cap=lmin, floor=lmin * _SHRINK) >= lmin * _SHRINK:
                 offset = q1 - lmin * (rot @ g0)
                 return [Placement(group_index, Similarity.from_matrix(offset, lmin, rot),
                                   lmin, lmin)]
             continue
-        lmax = free.scale_limit(q1, body, cap=cap) * _SHRINK
+        lmax = free.scale_limit(q1, body, cap=cap, floor=lmin) * _SHRINK
         if not lmax >= lmin:
             continue
         offset = q1 - lmax * (rot @ g0)
@@ -392,7 +405,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              shapes: Sequence[CanonicalLeg], cost: CostFn | None = None, *,
              max_goal_radius: float | None = None,
              angle_offsets: Sequence[float] = (0.0,),
-             min_leg_length: float | None = None, scan_points: int = 24,
+             min_leg_length: float | None = None, max_leg_cost: float | None = None,
+             scan_points: int = 24,
              refine_steps: int = 8, max_legs: int = 1000
              ) -> tuple[list[FittedLeg], np.ndarray]:
     """Cut a collision-free path into legs and fit the maximal domain of each.
@@ -420,6 +434,11 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         Extra rotations tried for every placement (radians).
     min_leg_length
         Shortest leg tried before giving up; default 1.05 · r_{i−1}.
+    max_leg_cost
+        With ``cost``: a leg (placement) is acceptable only if its expected cost at the
+        start waypoint is ≤ this bound, so legs are shortened until the robot's cost
+        −log g per leg (g: the success probability of the uncontrolled process) stays
+        bounded. ``None``: no bound (the farthest feasible waypoint).
     scan_points, refine_steps
         Candidate arc lengths per leg and bisection steps refining the chosen one.
     max_legs
@@ -437,6 +456,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         When no shape fits somewhere along the path, even for the shortest legs.
     """
     dim = free.dim
+    if max_leg_cost is not None and cost is None:
+        raise ValueError("max_leg_cost needs a cost function")
     q_start = np.asarray(start, dtype=float).reshape(dim)
     q_goal = np.asarray(goal, dtype=float).reshape(dim)
     pts = np.asarray(path, dtype=float).reshape(-1, dim)
@@ -471,12 +492,15 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             if not rcap > 0:
                 return None
         best = None
+        any_only = any_only and max_leg_cost is None
         for gi, grp in enumerate(groups):
             for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
                                 feasibility_only=any_only):
                 if any_only:
                     return ((0.0, grp.indices[0], "any"), pl)
                 score = _score(pl, grp, q0, cost)
+                if max_leg_cost is not None and not score[0] <= max_leg_cost:
+                    continue
                 if best is None or score[0] < best[0][0]:
                     best = (score, pl)
         return best

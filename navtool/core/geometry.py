@@ -409,7 +409,8 @@ class FreeSpace:
         return math.inf
 
     # -- exact containment ---------------------------------------------------
-    def scale_limit(self, z, body: ConvexBody, cap: float = math.inf) -> float:
+    def scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
+                    floor: float = 0.0) -> float:
         """Largest ℓ ≤ ``cap`` with z + ℓ S inside the free space (a rigorous lower bound).
 
         Implements ℓ_max = min_K max_u N_K(u)/s(u) (module docstring); 0 when z is not
@@ -425,6 +426,9 @@ class FreeSpace:
             S, convex with 0 in its interior.
         cap
             Stop at this scale (no larger answer is needed).
+        floor
+            Give up (return the bound found so far, below ``floor``) as soon as the bound
+            drops below it (no smaller answer is needed).
 
         Returns
         -------
@@ -460,6 +464,8 @@ class FreeSpace:
                 ell = min(ell, float(vals.min()))
                 if ell <= 0:
                     return 0.0
+                if ell < floor:
+                    return ell * _ROUNDING_GUARD
                 start += 256
         return max(ell * _ROUNDING_GUARD, 0.0)
 
@@ -592,7 +598,8 @@ class FreeSpace1D(FreeSpace):
             d = np.minimum(d, np.maximum(np.maximum(a - x, x - b), 0.0))
         return np.maximum(d, 0.0)
 
-    def scale_limit(self, z, body: ConvexBody, cap: float = math.inf) -> float:
+    def scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
+                    floor: float = 0.0) -> float:
         """Largest ℓ ≤ cap with z + ℓ S inside the free interval of z (exact).
 
         S = [−s(−1), s(+1)], so ℓ ≤ (hi_j − z)/s(+1) and ℓ ≤ (z − lo_j)/s(−1).

@@ -26,9 +26,12 @@ Boundary monitoring (DESIGN.md §4)
     wall (a convex set cannot be left and re-entered along one segment).
 
 Interpolation
-    :func:`interp_fields` reproduces :func:`navtool.core.grid.interpolate_kernel`
-    operation by operation (same order, so the same floating-point numbers) without
-    allocating, so the kernel computes the control exactly as ``PlacedTable.input``.
+    :func:`interp3` reproduces :func:`navtool.core.grid.interpolate_kernel` operation by
+    operation (same order, so the same floating-point numbers) on scalars, without
+    allocating and without passing arrays (numba reference-counts every array handed
+    to a function, which cost ~4× the interpolation itself and serialised threads on
+    the shared tables), so the kernel computes the control exactly as
+    ``PlacedTable.input``.
 """
 
 from __future__ import annotations
@@ -169,53 +172,136 @@ def _axis(x, lower, spacing, count, periodic):
 
 
 @numba.njit(inline="always")
-def interp_fields(fields, off, ncell, nf, lower, spacing, count, periodic, leg, point, out):
-    """Multilinear interpolation by the rule of ``grid.interpolate_kernel``, allocation-free.
+def _corner(acc, w, fields, idx):
+    if w != 0.0:
+        acc += w * fields[idx]
+    return acc
 
-    ``fields[off + f*ncell + flat]`` is field f at flat node index ``flat`` (C order);
-    ``lower[leg]`` etc. describe the grid (1 to 3 axes). The weights, the corner order
-    (corner bit k set = upper node on axis k, corners ascending) and the skipping of
-    zero weights are those of the reference kernel, so the sums are the same
-    floating-point numbers.
+
+@numba.njit(inline="always")
+def interp3(fields, off, ncell, nf, ndim, l0, h0, n0, p0, l1, h1, n1, p1, l2, h2, n2, p2,
+            x0, x1, x2):
+    """Multilinear interpolation by the rule of ``grid.interpolate_kernel`` (≤ 3 axes).
+
+    ``fields[off + f*ncell + flat]`` is field f (f < nf ≤ 3) at flat node index
+    ``flat`` (C order); axis k has lower ``l_k``, spacing ``h_k``, ``n_k`` nodes and
+    periodicity ``p_k``. Scalars in and out (no arrays but ``fields``), so the compiled
+    loop pays no reference counting. The weights, the corner order (corner bit k set =
+    upper node on axis k, corners ascending), the accumulation from 0.0 and the
+    skipping of zero weights are those of the reference kernel: the same floating-point
+    numbers. Returns three values (unused ones 0).
     """
-    ndim = lower.shape[1]
-    for f in range(nf):
-        out[f] = 0.0
-    i0, j0, t0 = _axis(point[0], lower[leg, 0], spacing[leg, 0], count[leg, 0],
-                       periodic[leg, 0])
+    i0, j0, t0 = _axis(x0, l0, h0, n0, p0)
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
     if ndim == 1:
-        w = 1.0 - t0
-        if w != 0.0:
-            for f in range(nf):
-                out[f] += w * fields[off + f * ncell + i0]
-        w = t0
-        if w != 0.0:
-            for f in range(nf):
-                out[f] += w * fields[off + f * ncell + j0]
-        return
-    i1, j1, t1 = _axis(point[1], lower[leg, 1], spacing[leg, 1], count[leg, 1],
-                       periodic[leg, 1])
+        for f in range(nf):
+            base = off + f * ncell
+            acc = _corner(0.0, 1.0 - t0, fields, base + i0)
+            acc = _corner(acc, t0, fields, base + j0)
+            if f == 0:
+                v0 = acc
+        return v0, v1, v2
+    i1, j1, t1 = _axis(x1, l1, h1, n1, p1)
     if ndim == 2:
-        s0 = count[leg, 1]
-        for corner in range(4):
-            w = (t0 if corner & 1 else 1.0 - t0) * (t1 if corner & 2 else 1.0 - t1)
-            flat = (j0 if corner & 1 else i0) * s0 + (j1 if corner & 2 else i1)
-            if w != 0.0:
-                for f in range(nf):
-                    out[f] += w * fields[off + f * ncell + flat]
-        return
-    i2, j2, t2 = _axis(point[2], lower[leg, 2], spacing[leg, 2], count[leg, 2],
-                       periodic[leg, 2])
-    s1 = count[leg, 2]
-    s0 = count[leg, 1] * s1
-    for corner in range(8):
-        w = ((t0 if corner & 1 else 1.0 - t0) * (t1 if corner & 2 else 1.0 - t1)
-             * (t2 if corner & 4 else 1.0 - t2))
-        flat = ((j0 if corner & 1 else i0) * s0 + (j1 if corner & 2 else i1) * s1
-                + (j2 if corner & 4 else i2))
-        if w != 0.0:
-            for f in range(nf):
-                out[f] += w * fields[off + f * ncell + flat]
+        w0 = (1.0 - t0) * (1.0 - t1)
+        w1 = t0 * (1.0 - t1)
+        w2 = (1.0 - t0) * t1
+        w3 = t0 * t1
+        for f in range(nf):
+            base = off + f * ncell
+            acc = _corner(0.0, w0, fields, base + i0 * n1 + i1)
+            acc = _corner(acc, w1, fields, base + j0 * n1 + i1)
+            acc = _corner(acc, w2, fields, base + i0 * n1 + j1)
+            acc = _corner(acc, w3, fields, base + j0 * n1 + j1)
+            if f == 0:
+                v0 = acc
+            elif f == 1:
+                v1 = acc
+        return v0, v1, v2
+    i2, j2, t2 = _axis(x2, l2, h2, n2, p2)
+    s1 = n2
+    s0 = n1 * n2
+    a0 = 1.0 - t0
+    a1 = 1.0 - t1
+    a2 = 1.0 - t2
+    for f in range(nf):
+        base = off + f * ncell
+        acc = _corner(0.0, a0 * a1 * a2, fields, base + i0 * s0 + i1 * s1 + i2)
+        acc = _corner(acc, t0 * a1 * a2, fields, base + j0 * s0 + i1 * s1 + i2)
+        acc = _corner(acc, a0 * t1 * a2, fields, base + i0 * s0 + j1 * s1 + i2)
+        acc = _corner(acc, t0 * t1 * a2, fields, base + j0 * s0 + j1 * s1 + i2)
+        acc = _corner(acc, a0 * a1 * t2, fields, base + i0 * s0 + i1 * s1 + j2)
+        acc = _corner(acc, t0 * a1 * t2, fields, base + j0 * s0 + i1 * s1 + j2)
+        acc = _corner(acc, a0 * t1 * t2, fields, base + i0 * s0 + j1 * s1 + j2)
+        acc = _corner(acc, t0 * t1 * t2, fields, base + j0 * s0 + j1 * s1 + j2)
+        if f == 0:
+            v0 = acc
+        elif f == 1:
+            v1 = acc
+        else:
+            v2 = acc
+    return v0, v1, v2
+
+
+@numba.njit(inline="always")
+def grid_scalars(g_lower, g_spacing, g_count, g_periodic, leg):
+    """Leg ``leg``'s grid as 12 scalars (axes beyond the grid's: dummies)."""
+    nd = g_lower.shape[1]
+    l0 = g_lower[leg, 0]
+    h0 = g_spacing[leg, 0]
+    n0 = g_count[leg, 0]
+    p0 = g_periodic[leg, 0]
+    l1, h1, n1, p1 = 0.0, 1.0, 2, False
+    l2, h2, n2, p2 = 0.0, 1.0, 2, False
+    if nd > 1:
+        l1 = g_lower[leg, 1]
+        h1 = g_spacing[leg, 1]
+        n1 = g_count[leg, 1]
+        p1 = g_periodic[leg, 1]
+    if nd > 2:
+        l2 = g_lower[leg, 2]
+        h2 = g_spacing[leg, 2]
+        n2 = g_count[leg, 2]
+        p2 = g_periodic[leg, 2]
+    return l0, h0, n0, p0, l1, h1, n1, p1, l2, h2, n2, p2
+
+
+@numba.njit(inline="always")
+def integrator_input(c0, c1, c2, d, s2, ell, bound, saturate):
+    """Canonical drift of u = sat(σ² R c/ℓ): (b0, b1, b2, cost rate, ‖u‖, saturated).
+
+    ‖u*‖ = σ²‖c‖/ℓ; u = u*·min(1, B/‖u*‖) (radial, as ``SingleIntegrator.saturate``);
+    the canonical drift is Rᵀu/ℓ = σ² c·fac/ℓ²; the cost rate ½‖u‖²/σ².
+    """
+    n2 = c0 * c0
+    if d > 1:
+        n2 += c1 * c1
+    if d > 2:
+        n2 += c2 * c2
+    unorm = s2 * np.sqrt(n2) / ell
+    fac = 1.0
+    if saturate and bound < unorm:
+        fac = bound / max(unorm, 1e-300)
+    k = s2 * fac / (ell * ell)
+    unorm *= fac
+    return c0 * k, c1 * k, c2 * k, 0.5 * unorm * unorm / s2, unorm, fac < 1.0
+
+
+@numba.njit(inline="always")
+def car_input(c0, s2, bound, saturate):
+    """Turn rate ω = clip(σ² c, ±ω_max): (ω, cost rate ½ω²/σ², |ω|, saturated)."""
+    om = s2 * c0
+    sat = False
+    if saturate:
+        if om > bound:
+            om = bound
+            sat = True
+        elif om < -bound:
+            om = -bound
+            sat = True
+    return om, 0.5 * om * om / s2, abs(om), sat
 
 
 @numba.njit(inline="always")
@@ -265,45 +351,6 @@ def _outside(y, semi, expo, pint, gmax, shift, d):
 
 
 @numba.njit(inline="always")
-def _control(kind, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
-             g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx, idx1,
-             wts, strides):
-    """Canonical drift of the applied input; returns (cost rate, |u|, saturated)."""
-    ns = g_lower.shape[1]
-    for k in range(ns):
-        point[k] = y[k]
-    if kind == 1:
-        point[2] = y[2] % TWO_PI
-    interp_fields(fields, f_off[leg], f_ncell[leg], m, g_lower, g_spacing, g_count,
-                  g_periodic, leg, point, cvals)
-    s2 = sigma * sigma
-    if kind == 0:
-        ell = scale[leg]
-        n2 = 0.0
-        for k in range(d):
-            n2 += cvals[k] * cvals[k]
-        unorm = s2 * np.sqrt(n2) / ell
-        fac = 1.0
-        if saturate and bound < unorm:
-            fac = bound / max(unorm, 1e-300)
-        for k in range(d):
-            drift[k] = s2 * cvals[k] * fac / (ell * ell)
-        unorm *= fac
-        return 0.5 * unorm * unorm / s2, unorm, fac < 1.0
-    om = s2 * cvals[0]
-    sat = False
-    if saturate:
-        if om > bound:
-            om = bound
-            sat = True
-        elif om < -bound:
-            om = -bound
-            sat = True
-    drift[2] = om
-    return 0.5 * om * om / s2, abs(om), sat
-
-
-@numba.njit(inline="always")
 def _to_canonical(kind, d, leg, xw, y, offs, rot, scale, angle):
     for k in range(d):
         acc = 0.0
@@ -330,27 +377,27 @@ def control_world(kind, d, m, leg, states, offs, rot, scale, angle, fields, f_of
                   g_lower, g_spacing, g_count, g_periodic, sigma, bound, saturate, out):
     """Applied world inputs at world states, by the kernel's own code path (for tests)."""
     ns = g_lower.shape[1]
-    y = np.empty(ns)
-    point = np.empty(ns)
-    cvals = np.empty(m)
-    drift = np.zeros(ns)
-    idx = np.empty(ns, dtype=np.int64)
-    idx1 = np.empty(ns, dtype=np.int64)
-    strides = np.empty(ns, dtype=np.int64)
-    wts = np.empty(ns)
+    y = np.zeros(3)
+    l0, h0, n0, p0, l1, h1, n1, p1, l2, h2, n2, p2 = grid_scalars(
+        g_lower, g_spacing, g_count, g_periodic, leg)
+    s2 = sigma * sigma
     for p in range(states.shape[0]):
         _to_canonical(kind, d, leg, states[p], y, offs, rot, scale, angle)
-        _control(kind, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
-                 g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx, idx1,
-                 wts, strides)
+        v0, v1, v2 = interp3(fields, f_off[leg], f_ncell[leg], m, ns, l0, h0, n0, p0,
+                             l1, h1, n1, p1, l2, h2, n2, p2, y[0], y[1], y[2])
         if kind == 0:
+            b0, b1, b2, _, _, _ = integrator_input(v0, v1, v2, d, s2, scale[leg], bound,
+                                                   saturate)
             for j in range(d):
-                acc = 0.0
-                for k in range(d):
-                    acc += rot[leg, j, k] * drift[k]
+                acc = rot[leg, j, 0] * b0
+                if d > 1:
+                    acc += rot[leg, j, 1] * b1
+                if d > 2:
+                    acc += rot[leg, j, 2] * b2
                 out[p, j] = acc * scale[leg]
         else:
-            out[p, 0] = drift[2]
+            om, _, _, _ = car_input(v0, s2, bound, saturate)
+            out[p, 0] = om
 
 
 @numba.njit
@@ -397,7 +444,12 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
                     rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
     """One integrator leg from canonical y (updated). Returns (outcome, steps, cost, umax, sat)."""
     ell = scale[leg]
+    s2 = sigma * sigma
     ampl = sigma / ell * np.sqrt(dt)
+    foff = f_off[leg]
+    fnc = f_ncell[leg]
+    gl0, gh0, gn0, gp0, gl1, gh1, gn1, gp1, gl2, gh2, gn2, gp2 = grid_scalars(
+        g_lower, g_spacing, g_count, g_periodic, leg)
     a0 = 1.0 / semi[leg, 0]
     a1 = 1.0 / semi[leg, 1] if d > 1 else 0.0
     a2 = 1.0 / semi[leg, 2] if d > 2 else 0.0
@@ -445,18 +497,16 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
         if countdown == 0:
             countdown = hold
             if controlled:
-                y[0] = y0
-                if d > 1:
-                    y[1] = y1
-                if d > 2:
-                    y[2] = y2
-                rate, unorm, sat = _control(
-                    0, d, m, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
-                    g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx,
-                    idx1, wts, strides)
-                b0 = drift[0] * dt
-                b1 = drift[1] * dt if d > 1 else 0.0
-                b2 = drift[2] * dt if d > 2 else 0.0
+                v0, v1, v2 = interp3(fields, foff, fnc, m, d, gl0, gh0, gn0, gp0, gl1,
+                                     gh1, gn1, gp1, gl2, gh2, gn2, gp2, y0, y1, y2)
+                e0, e1, e2, rate, unorm, sat = integrator_input(v0, v1, v2, d, s2, ell,
+                                                                bound, saturate)
+                drift[0] = e0
+                drift[1] = e1
+                drift[2] = e2
+                b0 = e0 * dt
+                b1 = e1 * dt
+                b2 = e2 * dt
                 if unorm > u_hi:
                     u_hi = unorm
             if p < n_record:
@@ -552,8 +602,13 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
              rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
     """One car leg from canonical (x, y, θ) (updated). Returns (outcome, time, cost, umax, sat)."""
     ell = scale[leg]
+    s2 = sigma * sigma
     ampl = sigma * np.sqrt(dt)
     vdt = speed / ell * dt
+    foff = f_off[leg]
+    fnc = f_ncell[leg]
+    gl0, gh0, gn0, gp0, gl1, gh1, gn1, gp1, gl2, gh2, gn2, gp2 = grid_scalars(
+        g_lower, g_spacing, g_count, g_periodic, leg)
     a = semi[leg]
     pe = expo[leg]
     pi = pint[leg]
@@ -582,11 +637,12 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
         if countdown == 0:
             countdown = hold
             if controlled:
-                rate, unorm, sat = _control(
-                    1, 2, 1, leg, y, fields, f_off, f_ncell, g_lower, g_spacing, g_count,
-                    g_periodic, sigma, bound, saturate, scale, point, cvals, drift, idx,
-                    idx1, wts, strides)
-                om_dt = drift[2] * dt
+                v0, _, _ = interp3(fields, foff, fnc, 1, 3, gl0, gh0, gn0, gp0, gl1, gh1,
+                                   gn1, gp1, gl2, gh2, gn2, gp2, y[0], y[1],
+                                   y[2] % TWO_PI)
+                om, rate, unorm, sat = car_input(v0, s2, bound, saturate)
+                drift[2] = om
+                om_dt = om * dt
                 if unorm > u_hi:
                     u_hi = unorm
             if p < n_record:
