@@ -18,7 +18,7 @@ import time
 
 KAPPAS = (0.05, 0.5, 5.0)
 GRIDS = ((64, 32), (128, 64), (160, 72))
-ILU_CAP_SECONDS = 30.0
+ILU_CAP_SECONDS = 20.0
 TOL = 1e-8
 GS_MAX_CYCLES = 100  # 400 sweeps
 

@@ -79,5 +79,20 @@ def run(paths: int = 8192, normals: int = 20_000_000) -> dict:
     return out
 
 
+def summary(result: dict) -> list[tuple[str, object]]:
+    """Rows for the README table."""
+    return [
+        ("closed loop, path-steps/s, 1 thread",
+         f"{result['closed_loop_path_steps_per_s_1_threads']:.3g}"),
+        ("closed loop, path-steps/s, 2 threads",
+         f"{result['closed_loop_path_steps_per_s_2_threads']:.3g}"),
+        ("numpy standard_normal, samples/s", f"{result['numpy_standard_normal_per_s']:.3g}"),
+        ("closed loop (2 threads) / numpy normals",
+         f"{result['closed_loop_ratio_to_numpy_normals_2_threads']:.2f}"),
+        ("Feynman-Kac, path-steps/s, 2 threads",
+         f"{result['feynman_kac_path_steps_per_s_2_threads']:.3g}"),
+    ]
+
+
 if __name__ == "__main__":
     print(json.dumps(run(), indent=2))

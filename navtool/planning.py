@@ -85,7 +85,8 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
     fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
         start_radius=mission.start_radius, goal_radius=mission.goal_radius,
-        shapes=shapes, cost=cost,
+        shapes=shapes, cost=cost, max_leg_cost=mission.planner.max_leg_cost,
+        start_margin=start_margin(mission),
     )
     t2 = time.perf_counter()
     legs = []
@@ -165,6 +166,27 @@ def _route(mission, space, start, goal, turning):
         except PlanningError as exc:
             last_error = exc
     raise last_error
+
+
+def start_margin(mission) -> float:
+    """Least distance from a leg's start set to its domain's wall.
+
+    ``planner.start_margin`` if given; otherwise, for the integrator, 4σ²/B: near a wall
+    the optimal input σ²|∇log g| ≈ σ²/d exceeds the bound B where d < σ²/B, and the
+    process conditioned to succeed reaches distance δ from a wall it starts D away from
+    with probability ≈ δ/D (the Bessel-3 picture), so starting ≥ 4σ²/B inside keeps the
+    saturated zone rarely visited. For the car, two turning radii 2v/ω_max (it cannot
+    turn away from a wall in less). Unbounded inputs: 0.
+    """
+    spec = mission.planner.start_margin
+    if spec is not None:
+        return float(spec)
+    model = mission.vehicle
+    if not math.isfinite(model.input_bound):
+        return 0.0
+    if isinstance(model, DubinsCar):
+        return 2.0 * model.speed / model.input_bound
+    return 4.0 * model.sigma**2 / model.input_bound
 
 
 def _finite(x) -> float | None:

@@ -11,16 +11,18 @@ What is checked (paper §II–III: D_i ⊂ P, G_{i−1} ∪ G_i ⊂ D_i, eq. 13)
 * **D_i inside the free space.** ∂D_i = {x : Σ_k |y_k/a_k|^p = 1}, y = Rᵀ(x − c), is
   sampled by its polar form x(φ) = c + R r(φ)(cos φ, sin φ),
   r(φ) = (|cos φ/a₁|^p + |sin φ/a₂|^p)^(−1/p), on a φ grid refined until every chord is
-  ≤ s·cos(α/2), α the largest turning angle between consecutive chords. A convex arc
-  with turning α is at most chord/cos(α/2) long, so consecutive samples are at most s
+  ≤ s·cos(α/2), α twice the largest turning angle between consecutive chords (a bound
+  on the tangent's turning over any one arc). A convex arc with turning α is at most
+  chord/cos(α/2) long, so consecutive samples are at most s
   apart along the curve and **every point of the true curve lies within s/2 of a
   sample**. Each sample must lie inside the workspace polygon and at distance
   ≥ c − s/2 from its outline and from every obstacle (circles exactly, polygons, boxes
   and map cells with shapely's exact point–polygon distance; no circle is polygonised).
   Distance is 1-Lipschitz, so the true curve is then at distance ≥ c − s > 0 from
-  every obstacle and wall (s ≤ c/4 by default), hence ∂D_i misses every inflated
-  obstacle; D_i is bounded by ∂D_i, so it holds an obstacle only if it holds all of
-  it — which the next check excludes.
+  every obstacle and wall (s ≤ c/4 by default): ∂D_i meets no obstacle and honours the
+  clearance up to s. D_i is bounded by ∂D_i, so it holds an obstacle only if it holds
+  all of it — which the next check excludes — and lies inside the (simple) workspace
+  polygon because its boundary does.
 * **No obstacle inside a domain.** No circle centre and no vertex of a box, polygon or
   map-cell rectangle satisfies F < 1.
 * **Start and goal sets inside the domain.** Both closed balls G_{i−1}, G_i: their
@@ -34,7 +36,9 @@ What is checked (paper §II–III: D_i ⊂ P, G_{i−1} ∪ G_i ⊂ D_i, eq. 13)
   ≥ c − s/2 from every obstacle and wall.
 * **Tables.** Every leg's table id is in the catalog with the sha256 the plan records,
   and :func:`navtool.io.plan_file.load_placed_legs` (which re-hashes the arrays)
-  places each table onto exactly the plan's domain and goal set (relative 1e−9).
+  places each table onto exactly the plan's domain and goal set (relative 1e−9); the
+  recorded ``expected_cost`` is −log g of the placed table at the leg's start waypoint
+  (car: heading along the leg), relative 1e−9.
 
 1-D plans are checked exactly with interval arithmetic: (c − a, c + a) ⊂ [lo + c, hi − c]
 and disjoint from every (a_o − c, b_o + c); [q − r, q + r] ⊂ (c − a, c + a). 3-D plans
@@ -119,8 +123,11 @@ def superellipse_boundary(domain: dict, spacing: float, max_points: int = 1 << 2
     Notes
     -----
     Polar form r(φ) = (|cos φ/a₁|^p + |sin φ/a₂|^p)^(−1/p). The grid doubles until every
-    chord is ≤ s·cos(α/2), α the largest turning between consecutive chords (doubled for
-    safety): a convex arc of turning α is ≤ chord / cos(α/2).
+    chord is ≤ s·cos(α/2) with α = 2·(largest turning between consecutive chords). On a
+    convex curve the tangent angle is monotone and every chord is parallel to the
+    tangent somewhere on its arc, so the tangent turns by at most α over any one arc;
+    such an arc lies in the triangle of its chord and end tangents and is therefore at
+    most chord / cos(α/2) ≤ s long.
     """
     a1, a2 = (float(v) for v in domain["semi_axes"])
     p = float(domain["exponent"])
@@ -389,13 +396,16 @@ def _check_tables(plan: dict, rep: CheckReport, tables_dir) -> None:
     bad = rep.problems.append
     catalog = Catalog.open(tables_dir)
     ids = {e.id: e for e in catalog.entries}
+    missing = False
     for i, leg in enumerate(plan["legs"]):
         t = leg["table"]
         if t["id"] not in ids:
             bad(f"legs[{i}].table {t['id']!r} is not in the catalog")
+            missing = True
         elif ids[t["id"]].sha256 != t["sha256"]:
             bad(f"legs[{i}].table.sha256 differs from the catalog's")
-    if rep.problems:
+            missing = True
+    if missing:
         return
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "plan.json"
@@ -416,6 +426,17 @@ def _check_tables(plan: dict, rep: CheckReport, tables_dir) -> None:
             ok = ok and abs(math.remainder(dom.angle - want["angle"], 2 * math.pi)) < 1e-9
         if not ok:
             bad(f"legs[{i}]: the placed table's domain differs from the plan's")
+        cost = leg.get("expected_cost")
+        q0 = np.asarray(leg["start"]["center"], dtype=float)
+        if pt.table.leg.model == "dubins":  # the car starts facing along the leg
+            q0 = np.append(q0, pt.transform.angle)
+        g0 = float(pt.success(q0[None])[0])
+        want_cost = -math.log(g0) if g0 > 0 else None
+        if not ((cost is None and want_cost is None) or (
+                cost is not None and want_cost is not None
+                and math.isclose(cost, want_cost, rel_tol=1e-9, abs_tol=1e-12))):
+            bad(f"legs[{i}].expected_cost = {cost} but −log g at the start waypoint is "
+                f"{want_cost}")
         gc, gr = pt.goal()
         if not (np.allclose(gc, leg["goal"]["center"], rtol=0, atol=1e-9 * scale)
                 and math.isclose(gr, leg["goal"]["radius"], rel_tol=1e-9)):

@@ -130,3 +130,28 @@ def test_with_the_project_closed_loop_solver(mission):
     # first-order upwind scheme at h = 0.01: within 0.02 of the exact h (its own
     # Richardson estimate is recorded in the table's meta)
     assert grid["success_at_candidates"][0] == pytest.approx(h1, abs=0.02)
+
+
+def test_car_mission_structure():
+    from test_simulate import steering_car_table
+
+    from navtool.core.models import DubinsCar
+    from navtool.core.transforms import Similarity
+
+    table = steering_car_table()
+    model = DubinsCar(speed=1.0, sigma=1.0, input_bound=2.0)
+    legs = [PlacedTable(table, Similarity.from_angle((0.0, 0.0), 1.0, 0.0), model),
+            PlacedTable(table, Similarity.from_angle((1.2, 0.0), 2.0, 0.0), model)]
+    cert = certify(legs, [-0.6, 0.0, 0.0], control_rate=100.0, paths=256, seed=2,
+                   confidence=0.9, screen_paths=256)
+    leg2 = cert.legs[1]
+    assert leg2.candidates["count"] == 64 and len(leg2.candidates["selected"]) == 3
+    # the reported worst start is on ∂G_1 with a heading
+    c, r = legs[0].goal()
+    assert np.linalg.norm(np.asarray(leg2.worst_start_state[:2]) - c) == pytest.approx(r)
+    assert leg2.kappa == {"leg": pytest.approx(0.5), "table": 1.0}
+    # the screening picked the lowest screening estimates
+    est = np.asarray(leg2.candidates["screen_estimates"])
+    assert est[leg2.candidates["selected"]].max() == np.sort(est)[2]
+    assert cert.mission_lower_bound <= cert.legs[0].worst_start.upper
+    json.dumps(cert.to_json())

@@ -15,6 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 from navtool.cli.main import cli
+from navtool.io.mission import load_mission
 
 REPO = Path(__file__).resolve().parents[1]
 TABLES = REPO / "tables"
@@ -172,37 +173,57 @@ NO_PATH = mission_text(workspace__obstacles=MAZE, mission__start="[1.0, 1.0]",
                        mission__goal="[9.0, 9.0]", planner__iterations="1")
 
 
-def test_no_path_within_the_budget(tmp_path):
+@pytest.fixture(scope="module")
+def planning_failures(tmp_path_factory):
+    """Run each planning failure once: {case: (result, output path)}."""
+    tmp = tmp_path_factory.mktemp("fail")
+    out = {}
+    for case, text in (("no-path", NO_PATH), ("narrow", NARROW)):
+        path = tmp / f"{case}_mission.toml"
+        path.write_text(text)
+        plan = tmp / f"{case}.plan.json"
+        out[case] = (run("plan", path, "-o", plan), plan)
+    return out
+
+
+def test_no_path_within_the_budget(planning_failures):
     # An S-shaped maze: any path from (1, 1) to (9, 9) needs at least three segments
-    # (over the first wall's top, under the second wall's bottom). One RRT-Connect
-    # iteration joins the two trees through one new vertex — two segments — so no
-    # seed can solve it: the failure is deterministic, not a matter of luck.
-    plan_case(tmp_path, NO_PATH, "no path from", "within 1 iterations", "rrtconnect",
-              names_file=False)
+    # (over the first wall's top, under the second wall's bottom: a two-segment
+    # polyline would have to rise above y = 8.1 and fall below y = 1.9 on one straight
+    # piece). One RRT-Connect iteration joins the two trees through one new vertex —
+    # two segments — so no seed can solve it: the failure is deterministic.
+    result, out = planning_failures["no-path"]
+    assert_clean_failure(result, out, "no path from (1, 1) to (9, 9)", "within 1 iterations",
+                         "rrtconnect", "try more iterations")
 
 
 def test_maze_is_solvable_with_a_real_budget(tmp_path):
-    """The control for the case above: the same maze plans with a normal budget."""
+    """The control for the case above: OMPL solves the maze, with ≥ 3 segments."""
+    from navtool.io.ompl_planner import plan_path
+
     path = tmp_path / "maze.toml"
-    path.write_text(mission_text(workspace__obstacles=MAZE, mission__start="[1.0, 1.0]",
-                                 mission__goal="[9.0, 9.0]", planner__iterations="2000"))
-    out = tmp_path / "maze.plan.json"
-    r = run("-q", "plan", path, "-o", out)
-    assert r.exit_code == 0, r.output
-    assert json.loads(out.read_text())["format"] == "navtool.plan/1"
+    path.write_text(NO_PATH)
+    mission = load_mission(path)
+    p = plan_path(mission.free_space(), mission.start, mission.goal, planner="rrtconnect",
+                  iterations=2000, seed=1, goal_tolerance=0.0)
+    assert len(p.waypoints) >= 4
 
 
-def test_passage_too_narrow_for_any_domain(tmp_path):
+def test_passage_too_narrow_for_any_domain(planning_failures):
     # A slot of width 0.4 through a wall; clearance 0.15 leaves 0.1 of free width in it,
-    # less than the diameter 0.3 of the start set: no domain can hold G₀ there.
-    plan_case(tmp_path, NARROW, "no domain fits the passage near (4.5, 5)", "free width",
-              names_file=False)
+    # less than the diameter 0.3 of the start set: no domain can hold G₀ there. (Slots
+    # the planner can pass at all are crossed by ever smaller legs, so a start set in
+    # the slot is the way to make "nothing fits" happen.)
+    result, out = planning_failures["narrow"]
+    assert_clean_failure(result, out, "no domain fits the passage near (4.5, 5)",
+                         "free width", "start set of radius 0.15")
 
 
-@pytest.mark.parametrize("text", [NO_PATH, NARROW], ids=["no-path", "narrow"])
-def test_planning_failures_name_the_mission_file(tmp_path, text):
+@pytest.mark.parametrize("case", ["no-path", "narrow"])
+def test_planning_failures_name_the_mission_file(planning_failures, case):
     """Like every other failure, a planning failure says which mission it is about."""
-    plan_case(tmp_path, text, name="which_mission.toml")
+    result, out = planning_failures[case]
+    assert_clean_failure(result, out, f"{case}_mission.toml")
 
 
 def test_catalog_without_tables_for_the_model(tmp_path):

@@ -11,7 +11,12 @@ import pytest
 import scipy.sparse.linalg as spla
 from scipy.stats import beta as beta_dist
 
-from navtool.core.pde_car import extrapolate_car, saturated_turn_drift, solve_car
+from navtool.core.pde_car import (
+    extrapolate_car,
+    saturated_turn_drift,
+    solve_car,
+    subsample_car_table,
+)
 from navtool.core.pde_car_scheme import (
     assemble_car_scheme,
     car_grid,
@@ -200,7 +205,7 @@ def test_grid_matches_monte_carlo():
     leg = leg_of(kappa)
     fine = solve_car(leg, 64, 32)
     coarse = solve_car(leg, 32, 32)
-    n, dt, alpha = 1500, 1e-3, 1e-3
+    n, dt, alpha = 3000, 1e-3, 1e-3
     k, u = monte_carlo_car(leg, MC_STARTS, n, dt, np.random.default_rng(20261213), 20.0)
     g_f = fine.evaluate(MC_STARTS)[0]
     g_c = coarse.evaluate(MC_STARTS)[0]
@@ -295,3 +300,14 @@ def test_extrapolated_table_is_valid():
     assert t.g.min() >= 0.0 and t.g.max() <= 1.0
     assert t.grid.shape[0] == 33 and np.all(np.isfinite(t.control))
     assert abs(sum(t.meta["weights"]) - 1.0) < 1e-12
+
+
+def test_subsampled_table_keeps_fine_node_values(table_k1):
+    t = subsample_car_table(table_k1, 2, 2)
+    assert t.grid.shape == ((table_k1.grid.shape[0] - 1) // 2 + 1,
+                            (table_k1.grid.shape[1] - 1) // 2 + 1, table_k1.grid.shape[2] // 2)
+    nodes = t.grid.nodes().reshape(-1, 3)
+    g_fine, c_fine = table_k1.evaluate(nodes)
+    g_sub, c_sub = t.evaluate(nodes)
+    assert np.abs(g_fine - g_sub).max() <= 1e-12
+    assert np.abs(c_fine - c_sub).max() <= 1e-9

@@ -283,3 +283,45 @@ def test_two_legs_switching_and_records():
     for leg in (0, 1):
         inside = legs[leg].domain().contains(tr.states[tr.legs == leg])
         assert np.all(inside)
+
+
+def steering_car_table(k: float = 3.0) -> Table:
+    """A car table whose field steers the heading at the goal: c = −k sin(θ − φ(x, y)).
+
+    Not an optimal law (g is not used by the simulation): a plain field to exercise the
+    car's kernel, its crossing location and switching.
+    """
+    leg = CanonicalLeg("dubins", 2, (1.0, 0.5), 4.0, (0.6, 0.0), 0.1, kappa=1.0)
+    grid = UniformGrid((-1.0, -0.5, 0.0), (0.05, 0.05, 2 * np.pi / 32), (41, 21, 32),
+                       (False, False, True))
+    x = grid.nodes()
+    phi = np.arctan2(0.0 - x[..., 1], 0.6 - x[..., 0])
+    c = -k * np.sin(x[..., 2] - phi)
+    return Table(leg, grid, np.zeros(grid.shape), c[None], {"id": "steering"})
+
+
+def test_car_two_legs_crossing_and_switching():
+    table = steering_car_table()
+    model = DubinsCar(speed=1.0, sigma=1.0, input_bound=2.0)
+    legs = [PlacedTable(table, Similarity.from_angle((0.0, 0.0), 1.0, 0.0), model),
+            PlacedTable(table, Similarity.from_angle((1.2, 0.0), 1.0, 0.0), model)]
+    starts = np.tile([-0.6, 0.0, 0.0], (600, 1))
+    runs = [simulate(legs, starts, control_rate=100.0, seed=9, workers=w) for w in (1, 2)]
+    res = runs[0]
+    np.testing.assert_array_equal(res.outcome, runs[1].outcome)
+    np.testing.assert_array_equal(res.time, runs[1].time)
+    o = res.outcome
+    assert np.all((o[:, 1] != K.NOT_STARTED) == (o[:, 0] == K.SUCCESS))
+    for leg in (0, 1):
+        ok = o[:, leg] == K.SUCCESS
+        assert np.count_nonzero(ok) > 0
+        centre, radius = legs[leg].goal()
+        # the crossing is located on the circle itself (inside the step), not after it
+        np.testing.assert_allclose(np.linalg.norm(res.arrival[ok, leg, :2] - centre, axis=1),
+                                   radius, rtol=1e-9)
+        heading = res.arrival[ok, leg, 2]
+        assert np.all((heading >= 0) & (heading < 2 * np.pi))
+    assert np.all(res.max_input <= 2.0 + 1e-12)
+    # exits are located on the wall: the time is a fraction of a step, > 0
+    ex = o[:, 0] == K.EXIT
+    assert np.all(res.time[ex, 0] > 0)

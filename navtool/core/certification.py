@@ -354,6 +354,8 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
             worst_start_state=[float(v) for v in cands[i][jw]],
             bound_confidence=leg_conf, candidates=info, cost=cost, time_to_goal=times,
             max_input=umax, saturated_share=share, grid=grid, kappa=kappa))
+    if progress is not None and done < total:
+        progress(done, done)  # stopped early: the work is complete
     bound, bound_conf = mission_lower_bound(lows, leg_conf)
     mission = ProportionEstimate.from_counts(int(np.count_nonzero(e2e.success())), n_final,
                                              confidence,

@@ -303,7 +303,7 @@ def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
 def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start_radius: float,
               goal, goal_radius_cap: float,
               angle_offsets: Sequence[float] = (0.0,),
-              feasibility_only: bool = False) -> list[Placement]:
+              feasibility_only: bool = False, start_margin: float = 0.0) -> list[Placement]:
     """All feasible placements (one per trial angle) of a shape on a leg, at ℓ_max.
 
     Parameters
@@ -325,6 +325,9 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     feasibility_only
         Stop at the first feasible angle and return it at ℓ_min (whether the leg is
         possible at all; the scale search then stops as soon as ℓ_min is proved).
+    start_margin
+        m ≥ 0: require B(q_{i−1}, r_{i−1} + m) ⊂ D, so every start on ∂G_{i−1} is at
+        least m from the domain's wall (disjointness still uses r_{i−1}).
 
     Returns
     -------
@@ -341,7 +344,7 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     if not cap > 0 or dist == 0:
         return []
     g0 = np.asarray(leg.goal_center, dtype=float)
-    verts = q0 + start_radius * ball_vertices(leg.dim) - q1
+    verts = q0 + (start_radius + start_margin) * ball_vertices(leg.dim) - q1
     offsets = (0.0,) if leg.dim == 1 else tuple(angle_offsets)
     out = []
     for off in offsets:
@@ -406,6 +409,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              max_goal_radius: float | None = None,
              angle_offsets: Sequence[float] = (0.0,),
              min_leg_length: float | None = None, max_leg_cost: float | None = None,
+             start_margin: float = 0.0,
              scan_points: int = 24,
              refine_steps: int = 8, max_legs: int = 1000
              ) -> tuple[list[FittedLeg], np.ndarray]:
@@ -439,6 +443,10 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         start waypoint is ≤ this bound, so legs are shortened until the robot's cost
         −log g per leg (g: the success probability of the uncontrolled process) stays
         bounded. ``None``: no bound (the farthest feasible waypoint).
+    start_margin
+        m ≥ 0: every start on ∂G_{i−1} must be at least m inside D_i (B(q_{i−1},
+        r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost), the pair is
+        relaxed to (m/2, c + 1), (m/4, c + 2), then (0, none) for that leg.
     scan_points, refine_steps
         Candidate arc lengths per leg and bisection steps refining the chosen one.
     max_legs
@@ -483,6 +491,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     r_max = DEFAULT_MAX_GOAL_FACTOR * goal_radius if max_goal_radius is None \
         else float(max_goal_radius)
 
+    margin = [0.0, max_leg_cost]  # start margin and cost cap in force (set below)
+
     def best_placement(q0, r0, q1, rcap, final, any_only=False):
         if rcap is None:
             # intermediate: r_i ≤ r_max, and 2 r_i + r_N < |q_N − q_i| leaves the final
@@ -492,14 +502,14 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             if not rcap > 0:
                 return None
         best = None
-        any_only = any_only and max_leg_cost is None
+        any_only = any_only and margin[1] is None
         for gi, grp in enumerate(groups):
             for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
-                                feasibility_only=any_only):
+                                feasibility_only=any_only, start_margin=margin[0]):
                 if any_only:
                     return ((0.0, grp.indices[0], "any"), pl)
                 score = _score(pl, grp, q0, cost)
-                if max_leg_cost is not None and not score[0] <= max_leg_cost:
+                if margin[1] is not None and not score[0] <= margin[1]:
                     continue
                 if best is None or score[0] < best[0][0]:
                     best = (score, pl)
@@ -513,18 +523,27 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     legs: list[FittedLeg] = []
     waypoints = [q_start]
     q0, r0, s0 = q_start, float(start_radius), 0.0
+    # Where a passage leaves no room, the start margin and the cost cap are relaxed:
+    # (m, c), (m/2, c + 1), (m/4, c + 2), then (0, none).
+    c = max_leg_cost
+    margins = [(start_margin / 2**k, None if c is None else c + k) for k in range(3)]
+    margins.append((0.0, None))
     while True:
         if len(legs) >= max_legs:
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
                                 "for the shapes")
         found = None
-        if free.segment_free(q0, q_goal):
-            b = best_placement(q0, r0, q_goal, goal_radius, True)
-            if b is not None:
-                found = (poly.length, q_goal, b, True)
-        if found is None:
-            found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
-                                   scan_points, refine_steps, min_leg_length)
+        for limits in margins:
+            margin[:] = limits
+            if free.segment_free(q0, q_goal):
+                b = best_placement(q0, r0, q_goal, goal_radius, True)
+                if b is not None:
+                    found = (poly.length, q_goal, b, True)
+            if found is None:
+                found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
+                                       scan_points, refine_steps, min_leg_length)
+            if found is not None:
+                break
         if found is None:
             _raise_no_fit(free, groups, q0, r0)
         s1, q1, (score, pl), final = found

@@ -16,18 +16,26 @@ the table g; the optimal law is ω* = σ² ∂θ log g (eq. 5). Closed loop with
 input, β = sat_{ω_max/σ²}(∂θ log g), gives the success probability h of the saturated
 controller (DESIGN.md §2).
 
-:func:`solve_car` discretises with the monotone upwind Markov chain of
-:mod:`navtool.core.pde_car_scheme` (boundary crossings at their true positions) and
-solves it with :mod:`navtool.core.pde_car_solvers` (BiCGStab + multigrid V-cycle with
-line Gauss–Seidel smoothing by default), after a nested-iteration start from the grid
-2h whose difference from the fine solution is the error estimate.
+:func:`solve_car` discretises with the monotone Markov chain of
+:mod:`navtool.core.pde_car_scheme` (each heading split between its two bracketing
+lattice directions, 16 by default; boundary crossings at their true positions) and
+solves it with :mod:`navtool.core.pde_car_solvers` (BiCGStab preconditioned by a
+multigrid V-cycle with line Gauss–Seidel smoothing, by default), after a
+nested-iteration start from the grid 2h whose difference from the fine solution is the
+error estimate.
 
-Accuracy (measured, see docs and the tests): the upwind chain converges at an observed
-order between 1/2 and 1 at fixed points (the crosswind numerical diffusion smears the
-paths that graze ∂G and ∂D, where g is discontinuous in the degenerate problem), so the
-two-grid difference underestimates the error; ``meta['error_estimate']`` is the
-difference divided by 2^{1/2} − 1 (the order-½ Richardson bound). See
-:func:`extrapolate_car` for a two-grid Richardson extrapolation.
+Accuracy, measured against Monte Carlo (κ = 1, p = 4, semi-axes (1, 0.6), goal r = 0.15
+at (0.6, 0), 22 states towards/across/away from the goal and near the walls, 20 000
+paths each, half-widths ≤ 0.007, n_θ = 64): max |g − p̂| = 0.025, 0.013, 0.0075 at 64,
+128, 256 cells with 16 directions (first order at the worst states); the classical
+4-direction upwind scheme is at 0.036 on 256 cells and converges at an observed order
+≈ ½ (its crosswind diffusion smears the paths that graze ∂G and ∂D, where g is
+discontinuous in the degenerate problem). ``meta['error_estimate']`` is the 90th
+percentile over the unknown nodes of |g_h − g_2h| / (2^{1/2} − 1), the Richardson bound
+for an order-½ error, conservative for first order (0.0082 at 256 cells in the case
+above, vs the measured max 0.0075); ``error_estimate_max`` is dominated by the
+discontinuities at ∂D and is not a pointwise error. :func:`extrapolate_car` gives a
+two-grid Richardson table.
 """
 
 from __future__ import annotations
@@ -43,10 +51,13 @@ from navtool.core.pde_car_scheme import DEFAULT_DIRECTIONS, CarScheme, assemble_
 from navtool.core.pde_car_solvers import coarsen_grid, solve_scheme
 from navtool.core.tables import CanonicalLeg, Table
 
-__all__ = ["solve_car", "extrapolate_car", "car_control", "saturated_turn_drift"]
+__all__ = [
+    "solve_car", "extrapolate_car", "subsample_car_table", "car_control", "saturated_turn_drift",
+]
 
-SCHEME = ("Kushner-Dupuis upwind Markov chain (x, y upwind, θ central), "
-          "boundary crossings at true positions")
+SCHEME = ("Kushner-Dupuis upwind Markov chain: transport split between the two "
+          "bracketing lattice directions, theta central, turn drift upwind, boundary "
+          "crossings at true positions")
 _ORDER_HALF = 1.0 / (np.sqrt(2.0) - 1.0)  # Richardson factor for an order-½ error
 _TINY = 1e-300
 
@@ -136,7 +147,8 @@ def solve_car(
     tol
         Relative residual ‖b − (I − P) g‖₂/‖b‖₂ of the normalised system.
     method
-        ``"auto"`` (= ``"bicgstab"``), ``"bicgstab"``, ``"multigrid"``,
+        ``"auto"`` (by κ: Gauss–Seidel for κ ≥ 1, multigrid for κ ≥ 0.25, else
+        BiCGStab, falling back to BiCGStab), ``"bicgstab"``, ``"multigrid"``,
         ``"gauss-seidel"`` or ``"direct"``.
     directions
         Transport directions of the chain (4: the classical axis upwind scheme; 16, the
@@ -254,3 +266,36 @@ def extrapolate_car(
         "closed_loop": False,
     }
     return Table(leg, grid2, gs, control, meta)
+
+
+def subsample_car_table(table: Table, factor: int = 2, heading_factor: int = 1) -> Table:
+    """The table on the nested coarser grid (every ``factor``-th node in x, y).
+
+    Solve fine, ship coarse: node values (g and ∂θ log g) are the fine solution's, so
+    the stored nodes keep the fine grid's accuracy and only the multilinear
+    interpolation between nodes is coarser. ``heading_factor`` keeps every k-th
+    heading (n_θ must be divisible by it).
+    """
+    grid = table.grid
+    nx, ny, nt = grid.shape
+    if (nx - 1) % factor or (ny - 1) % factor or nt % heading_factor:
+        raise ValueError("the grid is not divisible by the subsampling factors")
+    coarse = UniformGrid(
+        lower=grid.lower,
+        spacing=(grid.spacing[0] * factor, grid.spacing[1] * factor,
+                 grid.spacing[2] * heading_factor),
+        count=((nx - 1) // factor + 1, (ny - 1) // factor + 1, nt // heading_factor),
+        periodic=grid.periodic,
+    )
+    sl = (slice(None, None, factor), slice(None, None, factor),
+          slice(None, None, heading_factor))
+    meta = dict(table.meta)
+    meta.update({
+        "cells": int((nx - 1) // factor),
+        "heading_cells": int(nt // heading_factor),
+        "solve_cells": int(table.meta.get("cells", nx - 1)),
+        "solve_heading_cells": int(table.meta.get("heading_cells", nt)),
+        "subsampled": [int(factor), int(heading_factor)],
+    })
+    return Table(table.leg, coarse, np.ascontiguousarray(table.g[sl]),
+                 np.ascontiguousarray(table.control[(slice(None), *sl)]), meta)

@@ -9,8 +9,11 @@
   as smoother, coarse operators rediscretised by the same scheme on nested grids 2h,
   4h, ... (the boundary crossings are placed at their true positions on every grid),
   the coarsest solved by a sparse LU.
-* ``"bicgstab"`` — BiCGStab preconditioned by one V-cycle (the default, ``"auto"``):
-  the Krylov method absorbs what the rediscretised coarse grids miss.
+* ``"bicgstab"`` — BiCGStab preconditioned by one V-cycle: the Krylov method absorbs
+  what the rediscretised coarse grids miss; the most robust, fastest at small κ.
+* ``"auto"`` — by κ, as measured by benchmarks/bench_pde_car.py: Gauss–Seidel for
+  κ ≥ 1, multigrid for 0.25 ≤ κ < 1, BiCGStab below (and BiCGStab from the iterate
+  whenever the first choice stalls).
 * ``"direct"`` — scipy's sparse LU on the assembled matrix (small grids, tests).
 
 Convergence is measured by the relative residual ‖b − (I − P) g‖₂ / ‖b‖₂ over the
@@ -42,6 +45,10 @@ METHODS = ("auto", "bicgstab", "multigrid", "gauss-seidel", "direct")
 _ORDERS = ((1, 1), (-1, -1), (1, -1), (-1, 1))
 _MIN_COARSE_CELLS = 8
 _MAX_LU_UNKNOWNS = 40000
+_AUTO_GS_KAPPA = 1.0
+_AUTO_MG_KAPPA = 0.25
+_AUTO_GS_CYCLES = 40  # 160 sweeps before handing over to BiCGStab
+_AUTO_MG_CYCLES = 30
 _COARSE_CYCLES = 8
 
 
@@ -216,17 +223,22 @@ def _solve_bicgstab(s, levels, rhs, bnorm, tol, max_iter, x0):
     def callback(xk):
         count[0] += 1
 
-    x0f = None if x0 is None else np.where(s.unknown[:, :, None], x0, 0.0).reshape(-1)
-    # bicgstab's rtol is relative to ‖b‖ with b masked to the unknowns: our measure.
-    x, info = spla.bicgstab(
-        A, rhs.reshape(-1), x0=x0f, rtol=tol, atol=0.0, maxiter=max_iter, M=M,
-        callback=callback,
-    )
-    g = x.reshape(shape)
+    x = None if x0 is None else np.where(s.unknown[:, :, None], x0, 0.0).reshape(-1)
     r = np.empty(shape)
-    res = _norm(s, _residual(s, g, rhs, r)) / bnorm
-    hist.append(res)
-    return g, res, count[0], mg.sweeps, hist
+    res = np.inf
+    # bicgstab's rtol is relative to ‖b‖ with b masked to the unknowns: our measure. Its
+    # recursive residual can drift from the true one, so restart (at most twice) from
+    # the iterate until the true residual meets the tolerance.
+    for _ in range(3):
+        x, info = spla.bicgstab(
+            A, rhs.reshape(-1), x0=x, rtol=0.5 * tol, atol=0.0, maxiter=max_iter, M=M,
+            callback=callback,
+        )
+        res = _norm(s, _residual(s, x.reshape(shape), rhs, r)) / bnorm
+        hist.append(res)
+        if res <= tol or count[0] >= max_iter:
+            break
+    return x.reshape(shape), res, count[0], mg.sweeps, hist
 
 
 def _solve_direct(s, rhs, bnorm):
@@ -237,6 +249,38 @@ def _solve_direct(s, rhs, bnorm):
     r = np.empty(s.shape)
     res = _norm(s, _residual(s, g, rhs, r)) / bnorm
     return g, res, 1, 0, [res]
+
+
+def _solve_auto(leg, scheme, turn_drift, rhs, bnorm, tol, x0) -> SolveResult:
+    """Pick the solver by κ (measured, benchmarks/bench_pde_car.py), fall back to BiCGStab.
+
+    κ ≥ 1: line Gauss–Seidel (transport dominates: 12–24 sweeps); 0.25 ≤ κ < 1:
+    multigrid V-cycles; κ < 0.25: BiCGStab + V-cycle. A method that stalls hands its
+    iterate to BiCGStab.
+    """
+    kappa = float(leg.kappa)
+    levels = None
+    g, res, it, sw, hist, label = x0, np.inf, 0, 0, [], ""
+    if kappa >= _AUTO_GS_KAPPA:
+        g, res, it, sw, hist = _solve_gauss_seidel(
+            scheme, rhs, bnorm, tol, _AUTO_GS_CYCLES, x0)
+        label = "line Gauss-Seidel, 4 upwind orders, cyclic Thomas per heading line"
+    elif kappa >= _AUTO_MG_KAPPA:
+        levels = build_hierarchy(leg, scheme, turn_drift)
+        g, res, it, sw, hist = _solve_multigrid(
+            scheme, levels, rhs, bnorm, tol, _AUTO_MG_CYCLES, x0)
+        label = f"geometric multigrid V(2,2), {len(levels)} levels, line GS smoother"
+    if not res <= tol:
+        levels = levels or build_hierarchy(leg, scheme, turn_drift)
+        g, res, it2, sw2, hist2 = _solve_bicgstab(scheme, levels, rhs, bnorm, tol, 200, g)
+        it, sw, hist = it + it2, sw + sw2, hist + hist2
+        label = ((label + ", then ") if label else "") + (
+            f"BiCGStab, V(2,2)-cycle preconditioner ({len(levels)} levels, "
+            "line GS smoother, coarse LU)")
+    if not res <= tol:
+        raise SolverError(
+            f"car PDE solver (auto) reached relative residual {res:.3g} > tol {tol:.3g}")
+    return SolveResult(_finish(scheme, g), res, it, sw, label, hist)
 
 
 def solve_scheme(
@@ -278,7 +322,9 @@ def solve_scheme(
     if bnorm == 0.0:
         # the goal is unreachable in one step from every node: g = 0
         return SolveResult(scheme.initial(), 0.0, 0, 0, method)
-    name = "bicgstab" if method == "auto" else method
+    if method == "auto":
+        return _solve_auto(leg, scheme, turn_drift, rhs, bnorm, tol, x0)
+    name = method
     if name == "direct":
         g, res, it, sw, hist = _solve_direct(scheme, rhs, bnorm)
         label = "scipy spsolve (SuperLU)"

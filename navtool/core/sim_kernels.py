@@ -172,13 +172,6 @@ def _axis(x, lower, spacing, count, periodic):
 
 
 @numba.njit(inline="always")
-def _corner(acc, w, fields, idx):
-    if w != 0.0:
-        acc += w * fields[idx]
-    return acc
-
-
-@numba.njit(inline="always")
 def interp3(fields, off, ncell, nf, ndim, l0, h0, n0, p0, l1, h1, n1, p1, l2, h2, n2, p2,
             x0, x1, x2):
     """Multilinear interpolation by the rule of ``grid.interpolate_kernel`` (≤ 3 axes).
@@ -198,8 +191,13 @@ def interp3(fields, off, ncell, nf, ndim, l0, h0, n0, p0, l1, h1, n1, p1, l2, h2
     if ndim == 1:
         for f in range(nf):
             base = off + f * ncell
-            acc = _corner(0.0, 1.0 - t0, fields, base + i0)
-            acc = _corner(acc, t0, fields, base + j0)
+            acc = 0.0
+            ww = 1.0 - t0
+            if ww != 0.0:
+                acc += ww * fields[base + i0]
+            ww = t0
+            if ww != 0.0:
+                acc += ww * fields[base + j0]
             if f == 0:
                 v0 = acc
         return v0, v1, v2
@@ -211,10 +209,19 @@ def interp3(fields, off, ncell, nf, ndim, l0, h0, n0, p0, l1, h1, n1, p1, l2, h2
         w3 = t0 * t1
         for f in range(nf):
             base = off + f * ncell
-            acc = _corner(0.0, w0, fields, base + i0 * n1 + i1)
-            acc = _corner(acc, w1, fields, base + j0 * n1 + i1)
-            acc = _corner(acc, w2, fields, base + i0 * n1 + j1)
-            acc = _corner(acc, w3, fields, base + j0 * n1 + j1)
+            acc = 0.0
+            ww = w0
+            if ww != 0.0:
+                acc += ww * fields[base + i0 * n1 + i1]
+            ww = w1
+            if ww != 0.0:
+                acc += ww * fields[base + j0 * n1 + i1]
+            ww = w2
+            if ww != 0.0:
+                acc += ww * fields[base + i0 * n1 + j1]
+            ww = w3
+            if ww != 0.0:
+                acc += ww * fields[base + j0 * n1 + j1]
             if f == 0:
                 v0 = acc
             elif f == 1:
@@ -228,14 +235,31 @@ def interp3(fields, off, ncell, nf, ndim, l0, h0, n0, p0, l1, h1, n1, p1, l2, h2
     a2 = 1.0 - t2
     for f in range(nf):
         base = off + f * ncell
-        acc = _corner(0.0, a0 * a1 * a2, fields, base + i0 * s0 + i1 * s1 + i2)
-        acc = _corner(acc, t0 * a1 * a2, fields, base + j0 * s0 + i1 * s1 + i2)
-        acc = _corner(acc, a0 * t1 * a2, fields, base + i0 * s0 + j1 * s1 + i2)
-        acc = _corner(acc, t0 * t1 * a2, fields, base + j0 * s0 + j1 * s1 + i2)
-        acc = _corner(acc, a0 * a1 * t2, fields, base + i0 * s0 + i1 * s1 + j2)
-        acc = _corner(acc, t0 * a1 * t2, fields, base + j0 * s0 + i1 * s1 + j2)
-        acc = _corner(acc, a0 * t1 * t2, fields, base + i0 * s0 + j1 * s1 + j2)
-        acc = _corner(acc, t0 * t1 * t2, fields, base + j0 * s0 + j1 * s1 + j2)
+        acc = 0.0
+        ww = a0 * a1 * a2
+        if ww != 0.0:
+            acc += ww * fields[base + i0 * s0 + i1 * s1 + i2]
+        ww = t0 * a1 * a2
+        if ww != 0.0:
+            acc += ww * fields[base + j0 * s0 + i1 * s1 + i2]
+        ww = a0 * t1 * a2
+        if ww != 0.0:
+            acc += ww * fields[base + i0 * s0 + j1 * s1 + i2]
+        ww = t0 * t1 * a2
+        if ww != 0.0:
+            acc += ww * fields[base + j0 * s0 + j1 * s1 + i2]
+        ww = a0 * a1 * t2
+        if ww != 0.0:
+            acc += ww * fields[base + i0 * s0 + i1 * s1 + j2]
+        ww = t0 * a1 * t2
+        if ww != 0.0:
+            acc += ww * fields[base + j0 * s0 + i1 * s1 + j2]
+        ww = a0 * t1 * t2
+        if ww != 0.0:
+            acc += ww * fields[base + i0 * s0 + j1 * s1 + j2]
+        ww = t0 * t1 * t2
+        if ww != 0.0:
+            acc += ww * fields[base + j0 * s0 + j1 * s1 + j2]
         if f == 0:
             v0 = acc
         elif f == 1:
@@ -326,28 +350,25 @@ def _level(y, semi, expo, pint, d):
 
 
 @numba.njit(inline="always")
-def _grad_norm(y, semi, expo, d):
-    # |∇F|, ∂_k F = p |y_k/a_k|^{p-1} / a_k (up to sign)
-    s = 0.0
-    for k in range(d):
-        t = abs(y[k] / semi[k])
-        g = expo * t ** (expo - 1.0) / semi[k]
-        s += g * g
-    return np.sqrt(s)
+def level3(y0, y1, y2, ia0, ia1, ia2, expo, pint):
+    """F = Σ |y_k/a_k|^p on scalars (``ia_k`` = 1/a_k, 0 for missing axes)."""
+    t0 = abs(y0 * ia0)
+    t1 = abs(y1 * ia1)
+    t2 = abs(y2 * ia2)
+    if pint == 2:
+        return t0 * t0 + t1 * t1 + t2 * t2
+    if pint == 4:
+        return (t0 * t0) ** 2 + (t1 * t1) ** 2 + (t2 * t2) ** 2
+    return t0**expo + t1**expo + t2**expo
 
 
 @numba.njit(inline="always")
-def _outside(y, semi, expo, pint, gmax, shift, d):
-    # Outside the domain shrunk by `shift` (first-order distance (1 - F)/|∇F|).
-    f = _level(y, semi, expo, pint, d)
-    if f >= 1.0:
-        return True
-    if shift <= 0.0:
-        return False
-    gap = 1.0 - f
-    if gap > shift * gmax:
-        return False
-    return gap < shift * _grad_norm(y, semi, expo, d)
+def grad_norm3(y0, y1, y2, ia0, ia1, ia2, expo):
+    """|∇F| on scalars: ∂_k F = p |y_k/a_k|^{p−1}/a_k (up to sign)."""
+    g0 = expo * abs(y0 * ia0) ** (expo - 1.0) * ia0
+    g1 = expo * abs(y1 * ia1) ** (expo - 1.0) * ia1
+    g2 = expo * abs(y2 * ia2) ** (expo - 1.0) * ia2
+    return np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
 
 
 @numba.njit(inline="always")
@@ -480,7 +501,7 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
     eg0 = np.sqrt(r2) - gr
     ew0 = near
     if f >= fnear:
-        ew0 = (1.0 - f) / max(_grad_norm(y, semi[leg], pe, d), 1e-300)
+        ew0 = (1.0 - f) / max(grad_norm3(y0, y1, y2, a0, a1, a2, pe), 1e-300)
     n_record = rec_count.shape[0]
     steps = 0
     countdown = 0
@@ -542,39 +563,22 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
                     res = SUCCESS
                     break
             eg0 = eg1
-        t0_ = abs(y0 * a0)
-        t1_ = abs(y1 * a1)
-        t2_ = abs(y2 * a2)
-        if pi == 2:
-            f = t0_ * t0_ + t1_ * t1_ + t2_ * t2_
-        elif pi == 4:
-            f = (t0_ * t0_) ** 2 + (t1_ * t1_) ** 2 + (t2_ * t2_) ** 2
-        else:
-            f = t0_**pe + t1_**pe + t2_**pe
+        f = level3(y0, y1, y2, a0, a1, a2, pe, pi)
         if bridge:
             if f >= 1.0:
                 res = EXIT
                 break
             ew1 = near
             if f >= fnear:
-                y[0] = y0
-                if d > 1:
-                    y[1] = y1
-                if d > 2:
-                    y[2] = y2
-                ew1 = (1.0 - f) / max(_grad_norm(y, semi[leg], pe, d), 1e-300)
+                ew1 = (1.0 - f) / max(grad_norm3(y0, y1, y2, a0, a1, a2, pe), 1e-300)
                 if ew0 < near and ew1 < near:
                     if next_uniform(st) < np.exp(-ew0 * ew1 * inv_var):
                         res = EXIT
                         break
             ew0 = ew1
         elif f >= fthr:
-            y[0] = y0
-            if d > 1:
-                y[1] = y1
-            if d > 2:
-                y[2] = y2
-            if _outside(y, semi[leg], pe, pi, gmax[leg], dlt, d):
+            # outside the domain shrunk by dlt (first-order distance (1 − F)/|∇F|)
+            if f >= 1.0 or (1.0 - f) < dlt * grad_norm3(y0, y1, y2, a0, a1, a2, pe):
                 res = EXIT
                 break
         if steps >= cap:
@@ -617,7 +621,9 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
     gr = goal_r[leg]
     if (y[0] - gx) ** 2 + (y[1] - gy) ** 2 <= gr * gr:
         return SUCCESS, 0.0, 0.0, 0.0, 0.0
-    if _level(y, a, pe, pi, 2) >= 1.0:
+    ia0 = 1.0 / a[0]
+    ia1 = 1.0 / a[1]
+    if level3(y[0], y[1], 0.0, ia0, ia1, 0.0, pe, pi) >= 1.0:
         return EXIT, 0.0, 0.0, 0.0, 0.0
     n_record = rec_count.shape[0]
     steps = 0
@@ -672,12 +678,10 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
             root = (-qb - np.sqrt(disc)) / qa
             if 0.0 <= root <= 1.0:
                 sg = root
-        f1 = _level(y, a, pe, pi, 2)
+        f1 = level3(x0 + dx, y0 + dy, 0.0, ia0, ia1, 0.0, pe, pi)
         sd = 2.0
         if f1 >= 1.0:
-            y[0] = x0
-            y[1] = y0
-            f0 = _level(y, a, pe, pi, 2)
+            f0 = level3(x0, y0, 0.0, ia0, ia1, 0.0, pe, pi)
             sd = (1.0 - f0) / (f1 - f0) if f1 > f0 else 1.0
         if sg <= 1.0 and sg <= sd:
             res = SUCCESS
@@ -708,7 +712,7 @@ def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
               g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell, fields,
               sigma, speed, bound, controlled, saturate, dt, hold, cap_steps, shift, bridge,
               outcome, time, cost, umax, sat_time, arrival, final_leg,
-              rec_states, rec_inputs, rec_t, rec_leg, rec_count):
+              rec_states, rec_inputs, rec_t, rec_leg, rec_count, threads):
     """Simulate ``starts.shape[0]`` paths of the switched closed loop (see module notes).
 
     Paths are split into blocks of ``block`` consecutive paths; block b draws from the
@@ -721,63 +725,86 @@ def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
     rec_meta = np.ones((rec_count.shape[0], 2), dtype=np.int64)
     for r in range(rec_count.shape[0]):
         rec_meta[r, 1] = 0
-    for b in numba.prange(nblocks):
-        st = seeds[b].copy()
-        y = np.zeros(max(ns, 3))
-        xw = np.empty(ns)
-        point = np.empty(max(ns, 3))
-        cvals = np.empty(m)
-        drift = np.zeros(max(ns, 3))
-        idx = np.empty(ns, dtype=np.int64)
-        idx1 = np.empty(ns, dtype=np.int64)
-        strides = np.empty(ns, dtype=np.int64)
-        wts = np.empty(ns)
-        for j in range(block):
-            p = b * block + j
-            if p >= n_paths:
-                break
-            for k in range(ns):
-                xw[k] = starts[p, k]
-            leg = first_leg
-            t_mission = 0.0
-            while True:
-                final_leg[p] = leg
-                _to_canonical(kind, d, leg, xw, y, offs, rot, scale, angle)
-                for k in range(drift.shape[0]):
-                    drift[k] = 0.0
-                if kind == 0:
-                    res, steps, c_leg, u_leg, s_leg = _leg_integrator(
-                        p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
-                        gmax, goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic,
-                        f_off, f_ncell, fields, sigma, bound, controlled, saturate, dt,
-                        hold, cap_steps[leg], shift, bridge, t_mission, point, cvals, drift,
-                        idx,
-                        idx1, wts, strides, rec_states, rec_inputs, rec_t, rec_leg,
-                        rec_count, rec_meta)
-                    t_leg = steps * dt
-                else:
-                    res, t_leg, c_leg, u_leg, s_leg = _leg_car(
-                        p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
-                        goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off,
-                        f_ncell, fields, sigma, speed, bound, controlled, saturate, dt,
-                        hold, cap_steps[leg], t_mission, point, cvals, drift, idx, idx1,
-                        wts, strides, rec_states, rec_inputs, rec_t, rec_leg, rec_count,
-                        rec_meta)
-                outcome[p, leg] = res
-                time[p, leg] = t_leg
-                cost[p, leg] = c_leg
-                umax[p, leg] = u_leg
-                sat_time[p, leg] = s_leg
-                t_mission += t_leg
-                if res != SUCCESS:
+    # Threads take blocks c, c + T, c + 2T, ... (the block -> stream map is fixed, so the
+    # result does not depend on T); each thread works on its own copies of the
+    # read-only tables, so no cache line is shared between threads in the loop.
+    nchunks = max(1, min(threads, nblocks))
+    for c in numba.prange(nchunks):
+        fields_t = fields.copy()
+        semi_t = semi.copy()
+        expo_t = expo.copy()
+        pint_t = pint.copy()
+        gmax_t = gmax.copy()
+        goal_c_t = goal_c.copy()
+        goal_r_t = goal_r.copy()
+        shift_t = shift.copy()
+        offs_t = offs.copy()
+        rot_t = rot.copy()
+        scale_t = scale.copy()
+        angle_t = angle.copy()
+        g_lower_t = g_lower.copy()
+        g_spacing_t = g_spacing.copy()
+        g_count_t = g_count.copy()
+        g_periodic_t = g_periodic.copy()
+        f_off_t = f_off.copy()
+        f_ncell_t = f_ncell.copy()
+        for b in range(c, nblocks, nchunks):
+            st = seeds[b].copy()
+            y = np.zeros(max(ns, 3))
+            xw = np.empty(ns)
+            point = np.empty(max(ns, 3))
+            cvals = np.empty(m)
+            drift = np.zeros(max(ns, 3))
+            idx = np.empty(ns, dtype=np.int64)
+            idx1 = np.empty(ns, dtype=np.int64)
+            strides = np.empty(ns, dtype=np.int64)
+            wts = np.empty(ns)
+            for j in range(block):
+                p = b * block + j
+                if p >= n_paths:
                     break
-                _to_world(kind, d, leg, y, xw, offs, rot, scale, angle)
                 for k in range(ns):
-                    arrival[p, leg, k] = xw[k]
-                if leg >= last_leg:
-                    break
-                leg += 1
-        seeds[b, 0] = st[0]
-        seeds[b, 1] = st[1]
-        seeds[b, 2] = st[2]
-        seeds[b, 3] = st[3]
+                    xw[k] = starts[p, k]
+                leg = first_leg
+                t_mission = 0.0
+                while True:
+                    final_leg[p] = leg
+                    _to_canonical(kind, d, leg, xw, y, offs_t, rot_t, scale_t, angle_t)
+                    for k in range(drift.shape[0]):
+                        drift[k] = 0.0
+                    if kind == 0:
+                        res, steps, c_leg, u_leg, s_leg = _leg_integrator(
+                            p, d, m, leg, y, st, offs_t, rot_t, scale_t, angle_t, semi_t,
+                            expo_t, pint_t, gmax_t, goal_c_t, goal_r_t, g_lower_t,
+                            g_spacing_t, g_count_t, g_periodic_t, f_off_t, f_ncell_t,
+                            fields_t, sigma, bound, controlled, saturate, dt, hold,
+                            cap_steps[leg], shift_t, bridge, t_mission, point, cvals, drift,
+                            idx, idx1, wts, strides, rec_states, rec_inputs, rec_t, rec_leg,
+                            rec_count, rec_meta)
+                        t_leg = steps * dt
+                    else:
+                        res, t_leg, c_leg, u_leg, s_leg = _leg_car(
+                            p, leg, y, st, offs_t, rot_t, scale_t, angle_t, semi_t, expo_t,
+                            pint_t, goal_c_t, goal_r_t, g_lower_t, g_spacing_t, g_count_t,
+                            g_periodic_t, f_off_t, f_ncell_t, fields_t, sigma, speed, bound,
+                            controlled, saturate, dt, hold, cap_steps[leg], t_mission, point,
+                            cvals, drift, idx, idx1, wts, strides, rec_states, rec_inputs,
+                            rec_t, rec_leg, rec_count, rec_meta)
+                    outcome[p, leg] = res
+                    time[p, leg] = t_leg
+                    cost[p, leg] = c_leg
+                    umax[p, leg] = u_leg
+                    sat_time[p, leg] = s_leg
+                    t_mission += t_leg
+                    if res != SUCCESS:
+                        break
+                    _to_world(kind, d, leg, y, xw, offs_t, rot_t, scale_t, angle_t)
+                    for k in range(ns):
+                        arrival[p, leg, k] = xw[k]
+                    if leg >= last_leg:
+                        break
+                    leg += 1
+            seeds[b, 0] = st[0]
+            seeds[b, 1] = st[1]
+            seeds[b, 2] = st[2]
+            seeds[b, 3] = st[3]

@@ -157,13 +157,16 @@ def default_dt(legs: Sequence[PlacedTable], control_rate: float) -> float:
               \tfrac{\lambda_i}{100\,B}\Big)
 
     with λ_i = ℓ_i · min(smallest semi-axis, 10 ε_i) the leg's smallest length scale
-    (integrator), so that one step's noise σ√dt and drift B·dt are ≤ 1 % of it: the
-    Gobet–Menozzi correction assumes the boundary is flat on the scale σ√dt, and the
-    corrected error is then O(dt) (NOTES.md: on the annulus the corrected estimate was
-    within 10⁻³ of the exact value already at σ√dt = ε). Car: the heading noise per
-    step σ√dt ≤ 0.05 rad and the distance per step v·dt ≤ λ_i/100 (which also makes the
-    chord of a step follow the arc within the crossing test's accuracy). The step is
-    then the control period divided by ⌈period/dt_max⌉.
+    (integrator), so that one step's noise σ√dt and drift B·dt are ≤ 1 % of it. Both
+    exit-time corrections (the Brownian-bridge crossing probability and the
+    Gobet–Menozzi shift) treat the boundary as flat and the drift as frozen over one
+    step; with the step's reach 1 % of the boundary's radius of curvature (≥ λ) the
+    residual error is first order in dt (NOTES.md: on the annulus the corrected
+    estimate was within 10⁻³ of the exact value already at σ√dt = ε). Car: the heading
+    noise per step σ√dt ≤ 0.05 rad and the distance per step v·dt ≤ λ_i/100 (so the
+    chord of a step follows the arc within the crossing test's accuracy). The step is
+    then the control period divided by ⌈period/dt_max⌉. (10 ε caps λ by the goal: a
+    tiny goal sets the scale only once it is ten times smaller than the domain.)
     """
     if not control_rate > 0:
         raise ValueError("control_rate must be > 0")
@@ -409,7 +412,8 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
                     bool(controlled), not unbounded, float(dt), hold, cap_steps,
                     pk["shift"], pk["bridge"], outcome, time, cost, umax, sat, arrival,
                     final_leg,
-                    rec_states, rec_inputs, rec_t, rec_leg, rec_count)
+                    rec_states, rec_inputs, rec_t, rec_leg, rec_count,
+                    numba.get_num_threads())
     finally:
         numba.set_num_threads(old_threads)
     trajectories = [

@@ -100,11 +100,18 @@ Obstacle = Circle | Sphere | Box | PolygonObstacle | Interval
 
 @dataclass(frozen=True)
 class PlannerSpec:
-    """OMPL planner choice: name, iteration budget and seed (> 0)."""
+    """Planner choice: OMPL name, iteration budget and seed (> 0), and leg rules.
+
+    ``max_leg_cost`` bounds the expected cost −log g at each leg's start (legs are
+    shortened until it holds); ``start_margin`` is the least distance from the start
+    set to the domain's wall (``None``: derived from the vehicle, see navtool.planning).
+    """
 
     name: str = "rrtstar"
     iterations: int = 20000
     seed: int = 1
+    max_leg_cost: float | None = 3.0
+    start_margin: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,7 +381,7 @@ _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
               "map_origin", "map_cell_size"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
-_PLANNER = {"name", "iterations", "seed"}
+_PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -510,7 +517,11 @@ def load_mission(path: str | Path) -> Mission:
                           + ", ".join(PLANNER_NAMES))
         spec = PlannerSpec(pname, ck.integer(pl.get("iterations", spec.iterations),
                                              "planner.iterations", 1),
-                           ck.integer(pl.get("seed", spec.seed), "planner.seed", 1))
+                           ck.integer(pl.get("seed", spec.seed), "planner.seed", 1),
+                           ck.positive(pl["max_leg_cost"], "planner.max_leg_cost")
+                           if "max_leg_cost" in pl else spec.max_leg_cost,
+                           ck.nonnegative(pl["start_margin"], "planner.start_margin")
+                           if "start_margin" in pl else None)
 
     mission = Mission(
         source=path, sha256=hashlib.sha256(raw).hexdigest(), name=name, dim=dim,
