@@ -18,6 +18,8 @@ from test_simulate import interval_table, placed_1d, scale_quadrature
 
 from navtool.core.certification import boundary_candidates, certify
 from navtool.core.grid import UniformGrid
+from navtool.core.simulate import simulate
+from navtool.core.stats import clopper_pearson
 from navtool.core.tables import CanonicalLeg, PlacedTable, Table
 
 SIGMA, BOUND, X0 = 0.5, 0.5, -0.4
@@ -155,3 +157,26 @@ def test_car_mission_structure():
     assert est[leg2.candidates["selected"]].max() == np.sort(est)[2]
     assert cert.mission_lower_bound <= cert.legs[0].worst_start.upper
     json.dumps(cert.to_json())
+
+
+def test_grid_closed_loop_agrees_with_monte_carlo_2d():
+    closed_loop = pytest.importorskip("navtool.core.closed_loop")
+    from test_simulate import annulus_table
+
+    from navtool.core.models import SingleIntegrator
+    from navtool.core.transforms import Similarity
+
+    placed = PlacedTable(annulus_table(100), Similarity.from_angle((0.0, 0.0), 1.0, 0.0),
+                         SingleIntegrator(2, 1.0, input_bound=1.0))
+    q0 = np.array([[0.5, 0.0], [0.0, -0.7]])
+    fine, coarse = (PlacedTable(closed_loop.closed_loop_table(placed, cells=c),
+                                placed.transform, placed.model).success(q0) for c in (100, 50))
+    # the monotone scheme is first order: |h_h − h_2h| estimates the error of h_h
+    richardson = np.abs(fine - coarse)
+    dt = 2.5e-4
+    for i in range(2):
+        res = simulate([placed], np.repeat(q0[i:i + 1], 3000, axis=0), control_rate=1 / dt,
+                       dt=dt, seed=30 + i)
+        k = int(np.count_nonzero(res.outcome[:, 0] == 1))
+        lo, up = clopper_pearson(k, 3000, 0.999)
+        assert lo - richardson[i] - dt <= fine[i] <= up + richardson[i] + dt

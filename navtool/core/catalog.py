@@ -16,7 +16,11 @@ Every entry is a :class:`TableSpec`: an identifier, a canonical leg
   (v = 0.02 m/s, Σ = 0.25 on legs of 0.1–2 m: κ ≈ 0.16–3.8). Selection takes the
   nearest κ in log scale and the plan records the mismatch.
 
-Resolutions come from the convergence studies (docs/tables.md).
+Resolutions come from the convergence studies: 2-D integrator tables have ≥ 128 cells
+across their narrow axis (Shortley–Weller, second order: max error ≈ 3.8/cells², the
+Richardson estimate is stored per table); car tables are solved at 256 cells × 64
+headings and shipped at 128 × 32 (the nodes keep the fine solution: max error 0.0075
+against Feynman–Kac at 22 states at κ = 1), float32.
 """
 
 from __future__ import annotations
@@ -61,8 +65,8 @@ def default_catalog(
     cells_1d: int = 256,
     cells_2d: int = 256,
     cells_3d: int = 48,
-    cells_car: int = 96,
-    heading_cells: int = 48,
+    cells_car: int = 128,
+    heading_cells: int = 32,
 ) -> list[TableSpec]:
     """The shipped catalog, in a fixed order (the build is deterministic)."""
     specs: list[TableSpec] = []
@@ -118,9 +122,12 @@ def build_table(spec: TableSpec, **options) -> Table:
     """Solve the table of one spec with the solver for its model."""
     leg = spec.leg
     if leg.model == "dubins":
-        from navtool.core.pde_car import solve_car
+        from navtool.core.pde_car import solve_car, subsample_car_table
 
-        table = solve_car(leg, spec.cells, spec.heading_cells, **options)
+        # solve fine, ship coarse: nodes keep the fine grid's accuracy (first-order
+        # scheme), interpolation between them is the coarse grid's
+        fine = solve_car(leg, 2 * spec.cells, 2 * spec.heading_cells, **options)
+        table = subsample_car_table(fine, 2, 2)
     else:
         from navtool.core.pde_integrator import solve_integrator
 

@@ -259,20 +259,33 @@ def _extend(field: np.ndarray, known: np.ndarray, layers: int = 2) -> np.ndarray
     return out
 
 
+#: Cap on |∇log g| in units of 1/h (see :func:`_control`).
+CONTROL_CAP_CELLS = 4.0
+
+
 def _control(geom: CutCellGeometry, g: np.ndarray) -> np.ndarray:
-    """∇log g at the nodes, extended as described in the module docstring."""
+    """∇log g at the nodes, extended past ∂D and into G (module docstring).
+
+    At every unknown node with g > 0 — including the layer next to ∂D, whose cut arms
+    give ∇g/g ≈ n/d — the field is computed from the discrete solution, then its norm is
+    capped at CONTROL_CAP_CELLS/h (a node closer than h/4 to the wall would otherwise
+    store up to 1e8/h), and extended outward (linear extrapolation, then the nearest
+    value, capped again). So the interpolated control keeps growing towards the wall
+    like 1/d down to h/4 instead of flattening a cell early: with bounded inputs the law
+    reaches its bound before the wall whenever h_world ≤ 4σ²/B.
+    """
     grad = gradient(geom, g)
-    wall = np.zeros(geom.grid.shape, dtype=bool)
-    for k in range(geom.grid.ndim):
-        for side in (0, 1):
-            wall |= geom.cut[k, side] & (geom.arm_value[k, side] == 0.0)
-    known = geom.unknown & (g > 0.0) & ~wall
-    if not known.any():  # a domain only a cell or two thick: keep the wall layer
-        known = geom.unknown & (g > 0.0)
+    known = geom.unknown & (g > 0.0)
     ctrl = np.zeros_like(grad)
     with np.errstate(invalid="ignore", divide="ignore"):
         ctrl[:, known] = grad[:, known] / g[known]
-    return _extend(ctrl, known)
+    cap = CONTROL_CAP_CELLS / min(geom.grid.spacing)
+
+    def capped(field: np.ndarray) -> np.ndarray:
+        norm = np.sqrt(np.sum(field * field, axis=0))
+        return field * np.minimum(1.0, cap / np.maximum(norm, 1e-300))
+
+    return capped(_extend(capped(ctrl), known))
 
 
 def _solve_once(leg: CanonicalLeg, cells: tuple[int, ...], drift: Drift, tol: float,

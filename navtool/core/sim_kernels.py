@@ -494,9 +494,13 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
         return EXIT, 0, 0.0, 0.0, 0.0
     # Brownian-bridge monitoring: between two steps at distances e0, e1 from a flat
     # boundary the bridge crosses it with probability exp(-2 e0 e1 / (s^2 dt)),
-    # whatever the (frozen) drift; negligible (< 1e-14) beyond `near`.
+    # whatever the (frozen) drift. It is drawn when e0 e1 < 25 s^2 dt (below that
+    # the probability is < e^-50). Wall distances are computed within `near` of the
+    # wall and set to `near` (a lower bound) beyond, which can only overstate exits,
+    # and only after a jump of > near = 10 s sqrt(dt) in one step.
     inv_var = 2.0 / (ampl * ampl)
-    near = 5.0 * ampl
+    near = 10.0 * ampl
+    small = 25.0 * ampl * ampl
     fnear = 1.0 - near * gmax[leg]
     eg0 = np.sqrt(r2) - gr
     ew0 = near
@@ -558,7 +562,7 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
             break
         if bridge:
             eg1 = np.sqrt(r2) - gr
-            if eg0 < near and eg1 < near:
+            if eg0 * eg1 < small:
                 if next_uniform(st) < np.exp(-eg0 * eg1 * inv_var):
                     res = SUCCESS
                     break
@@ -571,10 +575,10 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
             ew1 = near
             if f >= fnear:
                 ew1 = (1.0 - f) / max(grad_norm3(y0, y1, y2, a0, a1, a2, pe), 1e-300)
-                if ew0 < near and ew1 < near:
-                    if next_uniform(st) < np.exp(-ew0 * ew1 * inv_var):
-                        res = EXIT
-                        break
+            if ew0 * ew1 < small:
+                if next_uniform(st) < np.exp(-ew0 * ew1 * inv_var):
+                    res = EXIT
+                    break
             ew0 = ew1
         elif f >= fthr:
             # outside the domain shrunk by dlt (first-order distance (1 − F)/|∇F|)
