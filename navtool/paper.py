@@ -468,6 +468,7 @@ def stochastic_car(mission_path: str | Path, *, bounds=(0.5, 1.0, 2.0, 4.0),
                      "effort": mean_json(effort[ok], confidence),
                      "time": mean_json(tau[ok], confidence),
                      "saturated_fraction": mean_json(sat, confidence),
+                     "legs": [res.leg_counts(i) for i in range(len(legs))],
                      "dt": res.dt, "seconds": sec})
         if math.isclose(w, model.input_bound) or not records:
             rep = _representative(effort, ok, len(res.trajectories))

@@ -61,13 +61,14 @@ DIFFERENCES = """## Where navtool differs from the paper and why
   (monotone Shortley–Weller discretisation, exact tridiagonal solve in 1-D, AMG in
   2-D/3-D) and keeps Feynman–Kac as the independent check and baseline.
 * **Fig. 2 has no numbers in the paper**, so §V.B uses our own workspace
-  (missions/two_disks.toml: a 10 m room, two disks, σ = 0.5 m/√s) and our own
+  (missions/two_disks.toml: a 10 m room, two disks; σ and the bound are in that
+  file and in the table above) and our own
   planner (OMPL RRT* + maximal superellipse domains from the catalog) instead of the
   receding-horizon waypoints of [25]. The paper's 6.2 is one sample path and its
   5.9 ± 0.9 is over 50 paths; ours are means over thousands of paths with intervals.
-  The "disk of the same radius" is, for a square room, the disk circumscribing it
-  (it is the smallest disk centred in the room that holds both the start and the
-  goal corner).
+  The "disk of the same radius" is, for a square room, taken as the disk
+  circumscribing it (radius 7.07 m): the inscribed disk (5 m) does not hold the start
+  and the goal, which lie 5.66 m from the centre.
 * **The optimality gap comes out much larger than the paper's 6.2 vs 5.9.** The cost
   of waypoint navigation adds over the legs, and each leg pays −log g at its start:
   with the catalog's goal balls (a few per cent of the domain's length) and domains
@@ -83,11 +84,20 @@ DIFFERENCES = """## Where navtool differs from the paper and why
 * **The car uses a κ family of tables** (κ = v/(σ²ℓ), DESIGN.md §3): scaling a car
   table changes the ratio of drift to diffusion, so a table solved once cannot be
   scaled freely as the paper's §V.C suggests; the plan takes the nearest κ and the
-  Monte Carlo below measures the effect. The car runs with bounded turn rate and a
+  Monte Carlo of the §V.C table measures the result. The car runs with bounded turn rate and a
   20 Hz zero-order hold, the paper's robot with motor gains we do not have.
-* **Bounded inputs.** The mission files bound the inputs (|u| ≤ 2 m/s for the
+* **The corridor mission is far from certain end to end.** The planner cuts the 4.5 m
+  corridor into about a dozen legs; each succeeds with probability around 0.95 under
+  the bounded law, so the product over legs is near one half (see the table; the
+  paper reports no success rate for §V.C). Two likely causes, not separated here:
+  the nearest-κ tables are off by up to a factor of two (κ_table/κ_leg), and the car
+  tables are solved by a first-order upwind scheme on a 128-cell grid (NOTES.md:
+  that scheme overstates g on coarse grids). Raising ω_max beyond 1 rad/s changes
+  nothing, since the law rarely reaches the bound.
+* **Bounded inputs.** The mission files bound the inputs (a norm bound on u for the
   integrator, |ω| ≤ ω_max for the car); the optimality-gap comparison is unbounded
-  as in the paper, the car experiment is bounded and varies the bound.
+  as in the paper, the car experiment is bounded and varies the bound. For the
+  integrator the cost −log g does not depend on σ; the times scale as 1/σ².
 * **"Up to six states".** navtool ships tables for 1-, 2- and 3-D integrators and the
   3-state car. A 4–6-state model is not built in: the grid grows as N^d (at 48 cells
   per axis a 6-D grid would hold 10¹⁰ nodes), so such models would need the paper's
@@ -376,11 +386,17 @@ def section_car(r: dict | str) -> list[str]:
             f"drive the saturated law at {r['control_rate']:g} Hz with each bound; "
             f"{r['paths']} paths per bound from the mission start, seed {r['seed']}.", "",
             "| ω_max [rad/s] | mission success [95 %] | effort ∫ω²/(2σ²) dt (successful) "
-            "| time [s] | time saturated |", "|---|---|---|---|---|"]
+            "| time [s] | time saturated | weakest leg (reached/started) |",
+            "|---|---|---|---|---|---|"]
     for row in r["rows"]:
+        legs = [(c["success"] / c["started"], i + 1, c) for i, c in enumerate(row["legs"])
+                if c["started"]]
+        worst = min(legs, key=lambda t: t[0]) if legs else None
+        weak = (f"leg {worst[1]}: {worst[2]['success']}/{worst[2]['started']}"
+                if worst else "–")
         out.append(f"| {row['omega_max']:g} | {prop_str(row['success'])} | "
                    f"{mean_str(row['effort'])} | {mean_str(row['time'])} | "
-                   f"{mean_str(row['saturated_fraction'], 2)} |")
+                   f"{mean_str(row['saturated_fraction'], 2)} | {weak} |")
     out += ["", "The paper gives no numbers for §V.C (its evidence is the pictures and "
             "the experiment on the robot).", "",
             "![Fig. 5](figures/paper-fig5-car-paths.png)",

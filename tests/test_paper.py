@@ -52,8 +52,7 @@ def particle():
 def test_particle_exact_g_and_law(particle):
     # piecewise-linear g is reproduced exactly by the second-order scheme (rounding only)
     assert particle["solve"]["g_max_abs_error"] < 1e-10
-    # the shipped table has its goal radius shrunk by ~1e-8 in the plan's placement;
-    # placed here exactly, it is exact to rounding as well
+    # the shipped table stores g as float32: exact up to that rounding (2⁻²⁴ ≈ 6e-8)
     assert particle["catalog_table"]["g_max_abs_error"] < 1e-6
     # linear interpolation of σ²/d between nodes: relative error ≤ (h/d)²/4, d ≥ 0.1
     h = 4.0 / particle["solve"]["cells"]
@@ -142,7 +141,46 @@ def test_gap_records_and_grid(gap):
     rec = gap["records"]
     assert rec["waypoint"] is not None and rec["global"] is not None
     assert rec["waypoint"].inputs.shape[1] == 2
-    assert grid_cells(paper.disk_problem([1, 1], [9, 9], 0.25, [5, 5], 7.0)[0], 16) == (16, 16)
+    assert rec["global"].inputs.shape[1] == 2
+
+
+def test_disk_problem_places_the_goal():
+    leg, tr = paper.disk_problem([1, 1], [9, 9], 0.25, [5, 5], 5 * math.sqrt(2))
+    assert tr.to_world(np.asarray(leg.goal_center)[None])[0] == pytest.approx([9, 9])
+    assert leg.goal_radius * tr.scale == pytest.approx(0.25)
+    assert np.linalg.norm(tr.to_canonical(np.array([[1.0, 1.0]]))[0]) < 1.0
+    assert grid_cells(leg, 16) == (16, 16)
+    with pytest.raises(ValueError):
+        paper.disk_problem([0, 0], [1, 0], 0.1, [5, 0], 4.0)
+
+
+def test_higher_dimensions_reports_the_solve():
+    res = paper.higher_dimensions(cells=(8, 12))
+    r8, r12 = res["rows"]
+    assert 0 < r8["unknowns"] < r12["unknowns"]
+    assert r8["peak_mib"] > 0 and r8["seconds"] > 0
+    assert r12["table_bytes_float32"] == 4 * 4 * 13**3
+
+
+@pytest.mark.slow
+def test_report_keeps_hand_written_text(particle, gap, tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reproduce_paper",
+                                                  REPO / "scripts/reproduce_paper.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    results = {"particle": particle, "gap": gap, "car": "car tables missing",
+               "dims": paper.higher_dimensions(cells=(8,))}
+    path = mod.write_report(tmp_path, results, True, 1.0)
+    text = path.read_text(encoding="utf-8")
+    assert mod.BEGIN in text and mod.END in text and "Where navtool differs" in text
+    path.write_text("my notes\n" + text.replace("## Where navtool differs", "## Mine"),
+                    encoding="utf-8")
+    mod.write_report(tmp_path, results, True, 2.0)
+    again = path.read_text(encoding="utf-8")
+    assert again.startswith("my notes\n") and "## Mine" in again
+    assert again.count(mod.BEGIN) == 1 and "2 s in all" in again
 
 
 # ------------------------------------------------------------------------ §V.C

@@ -3,8 +3,9 @@
 Shipped missions, real maps (Nav2 turtlebot3_world and depot, MovingAI arena with its
 .scen pairs), byte-for-byte reproducibility, random workspaces (hypothesis), and the
 checker itself: mutated plans must fail it, so a pass means something.
-Map and car plans are heavy (tens of seconds each on a loaded 2-core machine: domain
-fitting against thousands of map edges); all but one pair per map are ``slow``.
+Map and car plans are heavy (tens of seconds to minutes each on a loaded 2-core
+machine: domain fitting against thousands of map edges); all but one MovingAI pair
+are ``slow``.
 """
 
 from __future__ import annotations
@@ -130,7 +131,8 @@ def free_cell_near(grid, target, min_clearance: float) -> np.ndarray:
 # picked by looking at the maps: across turtlebot3's hexagon between its pillars, and
 # across open stretches of the depot.
 NAV2_CASES = [
-    pytest.param(TB3, ((-2.4, 0.0), (2.2, -0.5)), 0.1, 0.1, 0.3, id="tb3-west-east"),
+    pytest.param(TB3, ((-2.4, 0.0), (2.2, -0.5)), 0.1, 0.1, 0.3, id="tb3-west-east",
+                 marks=pytest.mark.slow),
     pytest.param(TB3, ((-0.9, -2.2), (-0.8, 2.2)), 0.1, 0.1, 0.3, id="tb3-south-north",
                  marks=pytest.mark.slow),
     pytest.param(DEPOT, ((3.0, 3.0), (10.0, 8.0)), 0.1, 0.15, 0.5, id="depot-sw",

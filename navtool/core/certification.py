@@ -218,7 +218,8 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
     worst_few
         Candidates sampled afresh after the screening (k).
     screen_paths
-        Screening paths per candidate (default max(256, paths/8), rounded to blocks).
+        Screening paths per candidate (default max(64, paths/16): with 16 candidates
+        the screening costs about one ``paths``).
     looks
         K, looks of the sequential rule (only with ``require``).
     n_positions, n_headings
@@ -241,8 +242,7 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
     def child(*key: int) -> np.random.SeedSequence:
         return np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, *key))
 
-    n_screen = screen_paths or max(BLOCK, paths // 8)
-    n_screen = int(np.ceil(n_screen / BLOCK) * BLOCK)
+    n_screen = int(screen_paths or max(64, paths // 16))
     schedule = geometric_looks(paths, looks, BLOCK) if require is not None else (paths,)
     n_looks = len(schedule)
     # candidates per leg

@@ -12,10 +12,11 @@ not depend on σ or the scale) and the car is dx = κ cos θ dt, dy = κ sin θ 
 
 This is the independent check of the grid solvers and the baseline of the benchmarks.
 The estimator is the closed-loop kernel of :mod:`navtool.core.sim_kernels` run with
-u ≡ 0, so it shares its exit-time corrections: for the integrator the Gobet–Menozzi
-shift of ∂D inwards and ∂G outwards by 0.5826·√dt (canonical σ = 1), which removes the
-O(√dt) bias of monitoring the boundary at the steps only, leaving O(dt); for the car,
-the crossing located inside each step. Each estimate carries its exact Clopper–Pearson
+u ≡ 0, so it shares its exit-time corrections: for the integrator the Brownian-bridge
+crossing probability exp(−2e₀e₁/dt) per step (default) or the Gobet–Menozzi shift of ∂D
+inwards and ∂G outwards by 0.5826·√dt (canonical σ = 1); either removes the O(√dt)
+bias of monitoring the boundary at the steps only, leaving O(dt); for the car, the
+crossing located inside each step. Each estimate carries its exact Clopper–Pearson
 interval; paths stopped by the time cap count as failures and are reported.
 """
 

@@ -15,15 +15,26 @@ Paths
 
 Boundary monitoring (DESIGN.md §4)
     Integrator: the Euler–Maruyama path is checked at the steps only, which misses
-    excursions between steps and overstates success by O(√dt). Gobet–Menozzi: shift
-    each killing boundary towards the process by c₀·|nᵀΣ|·√dt with
-    c₀ = −ζ(1/2)/√(2π) ≈ 0.5826; here the domain shrinks and the goal grows by
-    δ = 0.5826·(σ/ℓ)·√dt (canonical units). Distance to the superellipse boundary is
-    taken to first order as (1 − F)/|∇F|. Car: the noise drives only θ, so nᵀΣ = 0 on
-    the walls and the shift vanishes; the position is piecewise linear in time, the
-    domain (p ≥ 2) and the goal disk are convex, and the crossing is located inside the
-    step exactly for the goal (segment–disk) and by linear interpolation of F for the
-    wall (a convex set cannot be left and re-entered along one segment).
+    excursions between steps and overstates success by O(√dt). Two corrections:
+
+    * ``bridge`` (default): between two steps at distances e₀, e₁ from a boundary the
+      Brownian bridge (the path given its end points; with the drift frozen over the
+      step its law does not depend on the drift) crosses a flat boundary with
+      probability exp(−2 e₀e₁/(s²dt)), s = σ/ℓ the canonical noise; a uniform draw
+      decides, for ∂D and for ∂G. Distances to the superellipse are first order,
+      (1 − F)/|∇F|. Valid also when the drift is large on the step's scale, e.g. the
+      unbounded law σ²∇log g ~ σ²/dist next to ∂D.
+    * ``shift`` (Gobet–Menozzi): the domain shrinks and the goal grows by
+      δ = c₀·s·√dt with c₀ = −ζ(1/2)/√(2π) ≈ 0.5826 (NOTES.md); it assumes a drift
+      that is smooth on the scale s√dt, so it over-corrects next to ∂D under the
+      unbounded law (tests/test_simulate.py measures both).
+
+    Both leave an O(dt) error for smooth data. Car: the noise drives only θ, so
+    nᵀΣ = 0 on the walls and neither correction applies; the position is piecewise
+    linear in time, the domain (p ≥ 2) and the goal disk are convex, and the crossing
+    is located inside the step exactly for the goal (segment–disk) and by linear
+    interpolation of F for the wall (a convex set cannot be left and re-entered along
+    one segment).
 
 Interpolation
     :func:`interp3` reproduces :func:`navtool.core.grid.interpolate_kernel` operation by
