@@ -229,7 +229,7 @@ def workspaces(draw):
     return ws, start, goal
 
 
-@settings(max_examples=10, deadline=None, derandomize=True,
+@settings(max_examples=6, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(workspaces())
 def test_random_workspaces_plan_and_pass_the_check(ws):

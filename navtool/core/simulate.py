@@ -153,11 +153,14 @@ def _model_kind(model) -> int:
 def default_dt(legs: Sequence[PlacedTable], control_rate: float) -> float:
     r"""Default Euler–Maruyama step: a divisor of the control period.
 
-    .. math:: dt_{max} = \min_i \min\Big(\big(\tfrac{\lambda_i}{100}\big)^2/\sigma^2,\
-              \tfrac{\lambda_i}{100\,B}\Big)
+    .. math:: dt_{max} = \min_i \min\Big(\big(\tfrac{\lambda_i}{40}\big)^2/\sigma^2,\
+              \tfrac{\lambda_i}{40\,B}\Big)
 
     with λ_i = ℓ_i · min(smallest semi-axis, 10 ε_i) the leg's smallest length scale
-    (integrator), so that one step's noise σ√dt and drift B·dt are ≤ 1 % of it. Both
+    (integrator), so that one step's noise σ√dt and drift B·dt are ≤ 2.5 % of it.
+    Under the zero-order hold the input is constant over a step, so Euler–Maruyama is
+    exact for the drift and the Brownian bridge of the step does not depend on it: the
+    step only has to resolve the curvature of ∂D and ∂G. Both
     exit-time corrections (the Brownian-bridge crossing probability and the
     Gobet–Menozzi shift) treat the boundary as flat and the drift as frozen over one
     step; with the step's reach 1 % of the boundary's radius of curvature (≥ λ) the
@@ -177,9 +180,9 @@ def default_dt(legs: Sequence[PlacedTable], control_rate: float) -> float:
         lam = ell * min(min(leg.semi_axes), 10.0 * leg.goal_radius)
         model = placed.model
         if isinstance(model, SingleIntegrator):
-            limits.append((0.01 * lam / model.sigma) ** 2)
+            limits.append((0.025 * lam / model.sigma) ** 2)
             if np.isfinite(model.input_bound):
-                limits.append(0.01 * lam / model.input_bound)
+                limits.append(0.025 * lam / model.input_bound)
         else:
             limits.append((0.05 / model.sigma) ** 2)
             limits.append(0.01 * lam / model.speed)
