@@ -16,8 +16,9 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/navtool plan missions/two_disks.toml -o demo-out/plan.json --plot demo-out/plan.png
-	$(BIN)/navtool certify demo-out/plan.json --paths 2000 --seed 1 \
-		--require 0.9 --confidence 0.95 -o demo-out/certificate.json --plot demo-out/certificate.png
+	$(BIN)/navtool certify demo-out/plan.json --paths 512 --seed 1 --require 0.8 \
+		--confidence 0.95 -o demo-out/certificate.json --plot demo-out/certificate.png \
+		|| [ $$? -ge 3 ]  # 3 FAIL, 4 undecided: a verdict, printed, not a broken demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -31,12 +31,19 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
 
     m = load_mission(mission)
     catalog = Catalog.open(tables_dir)
+    from navtool.errors import GeometryError, PlanningError
+
     show = not quiet() and not as_json
-    if show:
-        with err_console().status("planning …") as status:
-            result = plan_mission(m, catalog, progress=lambda msg: status.update(msg + " …"))
-    else:
-        result = plan_mission(m, catalog)
+    try:
+        if show:
+            with err_console().status("planning …") as status:
+                result = plan_mission(m, catalog,
+                                      progress=lambda msg: status.update(msg + " …"))
+        else:
+            result = plan_mission(m, catalog)
+    except (PlanningError, GeometryError) as exc:
+        # like every other failure, say which mission it is about
+        raise type(exc)(f"{mission}: {exc}") from None
     out = output or Path(mission.stem + ".plan.json")
     write_plan(result.plan, out)
     if plot is not None:
