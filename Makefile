@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.navtool-installed
 
-.PHONY: demo test bench lint tables paper test-firmware install-firmware-tools clean
+.PHONY: demo test test-all bench lint tables paper test-firmware install-firmware-tools clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,9 @@ demo: $(STAMP)
 		|| [ $$? -ge 3 ]  # 3 FAIL, 4 undecided: a verdict, printed, not a broken demo
 
 test: $(STAMP)
+	$(BIN)/python -m pytest -m "not heavy"
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)

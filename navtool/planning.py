@@ -24,6 +24,7 @@ import numpy as np
 from navtool import __version__
 from navtool.core.catalog import geometry_key
 from navtool.core.models import DubinsCar, car_kappa
+from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 
 __all__ = ["PlanResult", "plan_mission"]
@@ -81,6 +82,12 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
     t1 = time.perf_counter()
     say("fitting domains")
     shapes = catalog.shapes(model.name, d)
+    if not shapes:
+        from navtool.errors import TableError
+
+        raise TableError(f"the catalog has no tables for the {d}-D {model.name} model "
+                         "(run `navtool tables build`)",
+                         file=str(catalog.directory / "catalog.json"))
     cost = _cost_function(catalog, shapes, model)
     fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
@@ -100,6 +107,15 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
             entry, ratio = catalog.select(shape)
         table_json = {"id": entry.id, "sha256": entry.sha256,
                       "transform": fl.transform.to_json()}
+        expected_cost = fl.objective if fl.objective_kind == "cost" else None
+        if kappa_leg is not None:
+            # the fit scored the car's shapes with one κ; the leg uses its nearest-κ table
+            table = catalog.load(entry.id, entry.sha256)
+            placed = PlacedTable(table, fl.transform, model)
+            q0 = np.asarray(fl.start_center, dtype=float)
+            heading = fl.transform.angle  # facing along the leg: canonical θ = 0
+            g0 = placed.success(np.array([[q0[0], q0[1], heading]]))[0]
+            expected_cost = float(-np.log(g0)) if g0 > 0 else None
         if kappa_leg is not None:
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
@@ -111,7 +127,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
                      "radius": float(fl.goal_radius)},
             "domain": fl.domain.to_json(),
             "table": table_json,
-            "expected_cost": _finite(fl.objective),
+            "expected_cost": _finite(expected_cost),
             "domain_area": fl.domain.area(),
         })
     plan = {

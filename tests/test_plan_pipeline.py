@@ -134,11 +134,11 @@ NAV2_CASES = [
     pytest.param(TB3, ((-2.4, 0.0), (2.2, -0.5)), 0.1, 0.1, 0.3, id="tb3-west-east",
                  marks=pytest.mark.slow),
     pytest.param(TB3, ((-0.9, -2.2), (-0.8, 2.2)), 0.1, 0.1, 0.3, id="tb3-south-north",
-                 marks=pytest.mark.slow),
+                 marks=pytest.mark.heavy),
     pytest.param(DEPOT, ((3.0, 3.0), (10.0, 8.0)), 0.1, 0.15, 0.5, id="depot-sw",
                  marks=pytest.mark.slow),
     pytest.param(DEPOT, ((18.0, 12.0), (25.0, 5.0)), 0.1, 0.15, 0.5, id="depot-east",
-                 marks=pytest.mark.slow),
+                 marks=pytest.mark.heavy),
 ]
 
 
@@ -156,7 +156,8 @@ def test_nav2_map_plans(tmp_path, catalog, yaml, targets, clearance, goal_radius
 
 
 # five of the 160 .scen pairs, evenly spread over the buckets (path lengths 4 … 62)
-ARENA_SCEN = [pytest.param(k, id=f"scen{k}", marks=[] if k == 16 else [pytest.mark.slow])
+ARENA_SCEN = [pytest.param(k, id=f"scen{k}",
+                           marks=[] if k in (16, 80) else [pytest.mark.heavy])
               for k in (16, 48, 80, 112, 144)]
 
 
