@@ -40,7 +40,7 @@ def run() -> dict:
         plan, model, rate, legs = load_placed_legs(plan_path)
     out = {"mission": "missions/two_disks.toml", "legs": len(legs), "runs": []}
     for require in (0.99, 0.8):
-        out["runs"].append(_certify(legs, plan["start"], rate, require, paths=4096))
+        out["runs"].append(_certify(legs, plan["start"], rate, require, paths=1024))
     return out
 
 

@@ -21,7 +21,7 @@ from navtool.core.geometry import FreeSpace, FreeSpace2D, FreeSpace3D
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
 
-ARENA = Path("/work/shared/maps/movingai_arena/arena.map")
+ARENA = Path(__file__).resolve().parents[2] / "shared" / "maps" / "movingai_arena" / "arena.map"
 SEED = 20261213
 
 

@@ -10,6 +10,7 @@ chain of waypoints and radii against the placement rule.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,7 +262,8 @@ def test_three_dimensional_legs():
 
 
 # ------------------------------------------------------------------- a real map
-ARENA = "/work/shared/maps/movingai_arena/arena.map"
+ARENA = str(Path(__file__).resolve().parents[2] / "shared" / "maps" / "movingai_arena"
+            / "arena.map")
 
 
 def load_movingai(path: str) -> tuple[shapely.Polygon, list[shapely.Polygon], np.ndarray]:

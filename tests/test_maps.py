@@ -24,7 +24,7 @@ from navtool.io.maps import (
     read_pgm,
 )
 
-MAPS = Path("/work/shared/maps")
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 TB3 = MAPS / "turtlebot3_world" / "map.yaml"
 DEPOT = MAPS / "nav2_depot" / "depot.yaml"
 ARENA = MAPS / "movingai_arena" / "arena.map"

@@ -16,7 +16,7 @@ from navtool.io.mission import Circle, load_mission
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
-MAPS = Path("/work/shared/maps")
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 
 BASE = """format = "navtool.mission/1"
 name = "test"

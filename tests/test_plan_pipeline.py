@@ -35,7 +35,7 @@ from navtool.io.plan_file import write_plan
 from navtool.planning import plan_mission
 
 REPO = Path(__file__).resolve().parents[1]
-MAPS = Path("/work/shared/maps")
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 TB3 = MAPS / "turtlebot3_world" / "map.yaml"
 DEPOT = MAPS / "nav2_depot" / "depot.yaml"
 ARENA = MAPS / "movingai_arena" / "arena.map"

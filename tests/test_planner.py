@@ -21,7 +21,7 @@ from navtool.io.mission import load_mission
 from navtool.io.ompl_planner import available_planners, plan_path
 
 REPO = Path(__file__).resolve().parents[1]
-MAPS = Path("/work/shared/maps")
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 needs_maps = pytest.mark.skipif(not MAPS.is_dir(), reason="shared maps not available")
 
 
