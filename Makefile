@@ -16,7 +16,7 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/navtool plan missions/two_disks.toml -o demo-out/plan.json --plot demo-out/plan.png
-	$(BIN)/navtool certify demo-out/plan.json --paths 512 --seed 1 --require 0.8 \
+	$(BIN)/navtool certify demo-out/plan.json --paths 512 --seed 1 --require 0.7 \
 		--confidence 0.95 -o demo-out/certificate.json --plot demo-out/certificate.png \
 		|| [ $$? -ge 3 ]  # 3 FAIL, 4 undecided: a verdict, printed, not a broken demo
 

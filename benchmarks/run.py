@@ -25,6 +25,7 @@ def _load(path: Path):
     spec = importlib.util.spec_from_file_location(path.stem, path)
     mod = importlib.util.module_from_spec(spec)
     sys.path.insert(0, str(HERE))
+    sys.modules[spec.name] = mod  # so worker processes can unpickle its functions
     spec.loader.exec_module(mod)
     return mod
 
