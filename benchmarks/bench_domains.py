@@ -177,3 +177,15 @@ def run() -> dict:
 
 if __name__ == "__main__":
     print(json.dumps(run(), indent=2))
+
+
+def summary(result: dict) -> list[tuple[str, object]]:
+    """README rows: legs and fitting time per workspace, containment checks per second."""
+    rows = []
+    for w in result["workspaces"]:
+        rows.append((f"fit {w['workspace']}: legs / seconds / contains_domain per s",
+                     f"{w['legs']} / {w['fit_seconds']:.2f} / {w['contains_domain_per_s']:.0f}"))
+    ex = result["exact_vs_sampled_check_seconds"]
+    rows.append(("exact containment check vs 256-point sampled [s]",
+                 f"{ex['exact']:.2e} vs {ex['sampled_256']:.2e}"))
+    return rows

@@ -139,3 +139,15 @@ def run(kappas=KAPPAS, grids=GRIDS, ilu_cap: float = ILU_CAP_SECONDS) -> dict:
 
 if __name__ == "__main__":
     print(json.dumps(run(), indent=1))
+
+
+def summary(result: dict) -> list[tuple[str, object]]:
+    """README rows: time, residual and peak memory per grid and κ."""
+    rows = []
+    for r in result["rows"]:
+        name = f"{r['cells']}²×{r['heading_cells']} κ={r['kappa']:g}"
+        rows.append((f"car solve {name} [s] / residual / peak RSS MB",
+                     f"{r['total_seconds']:.2f} / {r['residual']:.1e} / {r['peak_rss_mb']:.0f}"))
+    rows.append(("scipy spilu + BiCGStab", "did not finish within the cap on any grid "
+                 f"({result.get('ilu_cap_seconds')} s)"))
+    return rows
