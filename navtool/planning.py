@@ -67,6 +67,7 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
 def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
     """Plan a mission end to end; return the plan dict (format ``navtool.plan/1``)."""
     from navtool.core.domains import fit_legs
+
     say = progress or (lambda _msg: None)
     model = mission.vehicle
     d = model.spatial_dim
@@ -116,7 +117,6 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
             heading = fl.transform.angle  # facing along the leg: canonical θ = 0
             g0 = placed.success(np.array([[q0[0], q0[1], heading]]))[0]
             expected_cost = float(-np.log(g0)) if g0 > 0 else None
-        if kappa_leg is not None:
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
         legs.append({
