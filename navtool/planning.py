@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from navtool import __version__
-from navtool.core.catalog import geometry_key
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
@@ -208,7 +207,3 @@ def start_margin(mission) -> float:
 def _finite(x) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
-
-def shape_key(leg) -> tuple:
-    """Geometry key of a canonical leg (re-exported for the CLI)."""
-    return geometry_key(leg)

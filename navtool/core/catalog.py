@@ -19,8 +19,8 @@ Every entry is a :class:`TableSpec`: an identifier, a canonical leg
 Resolutions come from the convergence studies: 2-D integrator tables have ≥ 128 cells
 across their narrow axis (Shortley–Weller, second order: max error ≈ 3.8/cells², the
 Richardson estimate is stored per table); car tables are solved at 256 cells × 64
-headings and shipped at 128 × 32 (the nodes keep the fine solution: max error 0.0075
-against Feynman–Kac at 22 states at κ = 1), float32.
+headings and shipped at 128 × 32 (the nodes keep the fine solution; each table stores
+its two-grid error estimate), float32.
 """
 
 from __future__ import annotations

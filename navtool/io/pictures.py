@@ -111,18 +111,28 @@ def _rect(x0, y0, x1, y1, color):
     return Rectangle((x0, y0), x1 - x0, y1 - y0, color=color, zorder=0)
 
 
+def _plan_dim(plan: dict) -> int:
+    return len(plan["legs"][0]["goal"]["center"])
+
+
 def draw_plan(plan: dict, path: str | Path, free_geometry=None, trajectories=None,
               title: str | None = None) -> None:
     """Draw obstacles, path, waypoints, goal sets and domains (paper Fig. 1–2).
 
     ``trajectories``: optional list of (K, n) arrays of sample paths to overlay.
     """
+    plt, (fig, ax) = _figure(figsize=(8, 6) if _plan_dim(plan) >= 2 else (8, 3))
+    _plot_plan(ax, plan, free_geometry, trajectories, title)
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _plot_plan(ax, plan: dict, free_geometry, trajectories, title: str | None) -> None:
+    """The body of :func:`draw_plan`, on a given axes."""
     from navtool.core.superellipse import Superellipse
 
     legs = plan["legs"]
-    dim = len(legs[0]["goal"]["center"])
-    plt, (fig, ax) = _figure(figsize=(8, 6) if dim >= 2 else (8, 3))
-    if dim == 1:
+    if _plan_dim(plan) == 1:
         for i, leg in enumerate(legs):
             dom = leg["domain"]
             c, a = dom["center"][0], dom["semi_axes"][0]
@@ -132,8 +142,8 @@ def draw_plan(plan: dict, path: str | Path, free_geometry=None, trajectories=Non
                 ax.plot([b["center"][0] - b["radius"], b["center"][0] + b["radius"]],
                         [i, i], color=col, lw=6, alpha=0.7)
         if trajectories:
-            for k, tr in enumerate(trajectories):
-                ax.plot(tr[:, 0], np.linspace(-0.4, 0.4, len(tr)) + 0 * k, lw=0.5, alpha=0.5)
+            for tr in trajectories:  # x against progress, spread over leg 1's row
+                ax.plot(tr[:, 0], np.linspace(-0.4, 0.4, len(tr)), lw=0.5, alpha=0.5)
         ax.set_yticks(range(len(legs)), [f"leg {i + 1}" for i in range(len(legs))])
         ax.set_xlabel("x")
     else:
@@ -165,8 +175,6 @@ def draw_plan(plan: dict, path: str | Path, free_geometry=None, trajectories=Non
         ax.set_ylabel("y [m]")
         ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"{plan.get('mission', {}).get('name', '')}: {len(legs)} legs")
-    _save(fig, path)
-    plt.close(fig)
 
 
 def draw_certificate(plan: dict, cert: dict, path: str | Path, free_geometry=None,
@@ -175,20 +183,10 @@ def draw_certificate(plan: dict, cert: dict, path: str | Path, free_geometry=Non
 
     ``inputs``: optional list of (times (K,), inputs (K, m)) for the recorded paths.
     """
-    plt, (fig, axes) = _figure(1, 2, figsize=(13, 5.5),
-                               gridspec_kw={"width_ratios": [1.4, 1]})
-    plt.close(fig)
-    tmp = Path(path).with_suffix(".paths.png")
-    draw_plan(plan, tmp, free_geometry, trajectories,
-              title=f"certificate: mission lower bound "
-                    f"{cert['mission']['lower_bound']:.4f}")
-    import matplotlib.image as mpimg
-
-    plt2, (fig2, (a1, a2)) = _figure(1, 2, figsize=(14, 5.5),
-                                     gridspec_kw={"width_ratios": [1.4, 1]})
-    a1.imshow(mpimg.imread(tmp))
-    a1.axis("off")
-    tmp.unlink(missing_ok=True)
+    plt, (fig, (a1, a2)) = _figure(1, 2, figsize=(14, 5.5),
+                                   gridspec_kw={"width_ratios": [1.4, 1]})
+    _plot_plan(a1, plan, free_geometry, trajectories,
+               f"certificate: mission lower bound {cert['mission']['lower_bound']:.4f}")
     if inputs:
         for k, (times, u) in enumerate(inputs[:3]):
             u = np.atleast_2d(np.asarray(u))
@@ -202,5 +200,5 @@ def draw_certificate(plan: dict, cert: dict, path: str | Path, free_geometry=Non
         a2.set_title("input histories (paper Fig. 3)")
     else:
         a2.axis("off")
-    _save(fig2, path)
-    plt2.close(fig2)
+    _save(fig, path)
+    plt.close(fig)

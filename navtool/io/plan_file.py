@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from navtool.core.models import DubinsCar, SingleIntegrator
-from navtool.core.superellipse import Superellipse
 from navtool.core.tables import PlacedTable
 from navtool.core.transforms import Similarity
 from navtool.errors import FormatError
@@ -231,7 +230,3 @@ def load_placed_legs(plan_path: str | Path, tables_dir: str | Path | None = None
         placed.append(pt)
     return plan, model, rate, placed
 
-
-def domain_to_json(domain: Superellipse) -> dict:
-    """The plan's ``domain`` object for a leg."""
-    return domain.to_json()
