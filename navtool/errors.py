@@ -15,6 +15,7 @@ __all__ = [
     "PlanningError",
     "SolverError",
     "TableError",
+    "Interrupted",
 ]
 
 
@@ -66,3 +67,23 @@ class SolverError(NavtoolError, RuntimeError):
 
 class TableError(InputError):
     """A success-function table is missing, corrupted or does not match its metadata."""
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: unwind (temporary files are removed), then exit.
+
+    A ``BaseException`` like ``KeyboardInterrupt``, so ``except Exception`` does not
+    swallow it and every ``finally`` runs. The command line prints one line (with
+    ``note``, which a command may set, e.g. where a checkpoint went) and exits with
+    :attr:`exit_code`: 128 + the signal number (130 for SIGINT, 143 for SIGTERM).
+    """
+
+    def __init__(self, signal_number: int, note: str | None = None):
+        super().__init__(signal_number)
+        self.signal_number = int(signal_number)
+        self.note = note
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number."""
+        return 128 + self.signal_number

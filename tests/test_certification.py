@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from test_simulate import interval_table, placed_1d, scale_quadrature
 
-from navtool.core.certification import boundary_candidates, certify
+from navtool.core.certification import SamplingState, boundary_candidates, certify
 from navtool.core.grid import UniformGrid
 from navtool.core.simulate import simulate
 from navtool.core.stats import clopper_pearson
@@ -61,52 +61,100 @@ def test_certificate_numbers_against_exact(mission):
     assert 0.3 < h1 < 0.99 and 0.3 < h2w < h2o < 0.999  # a non-trivial mission
     m = cert.mission
     exact = h1 * h2w
-    assert m.trials == 1000
-    # end-to-end interval at the certificate's 99 % (fixed seed: a deterministic check)
+    assert m.trials == 1024  # rounded up to whole blocks
+    # end-to-end bounds at the certificate's 99 % (fixed seed: a deterministic check)
     assert m.lower <= exact <= m.upper
-    # per-leg worst-start estimates and the leg-2 worst candidate
     leg1, leg2 = cert.legs
-    assert leg1.worst_start.lower <= h1 <= leg1.worst_start.upper
-    assert leg2.worst_start_state == [pytest.approx(0.3)]
-    assert leg2.worst_start.lower <= h2w <= leg2.worst_start.upper
     # (a) from the arrivals: leg 2 starts at 0.3 in every successful path
     assert leg2.from_arrivals.lower <= h2w <= leg2.from_arrivals.upper
-    # rigorous bound: below the exact product, and not vacuous
-    assert cert.mission_lower_bound <= exact
-    assert cert.mission_lower_bound > exact - 0.12
-    assert cert.bound_confidence == pytest.approx(0.99)
+    assert leg1.from_arrivals.lower <= h1 <= leg1.from_arrivals.upper
+    # composable: leg 1 from the start, leg 2 from both points of ∂G_1, each bound
+    # below its exact value; the worst candidate is 0.3
+    c1, c2 = leg1.composable, leg2.composable
+    assert c1["candidates"][0]["lower_bound"] <= h1
+    assert [c["state"] for c in c2["candidates"]] == [[pytest.approx(0.3)],
+                                                      [pytest.approx(0.5)]]
+    assert c2["candidates"][0]["lower_bound"] <= h2w
+    assert c2["candidates"][1]["lower_bound"] <= h2o
+    assert c2["worst_state"] == [pytest.approx(0.3)]
+    assert cert.composable_lower_bound <= exact
+    assert cert.composable_lower_bound > exact - 0.15  # not vacuous
+    assert cert.composable_candidates == 3
+    assert c2["level_each"] == pytest.approx(1 - 0.01 / 3)
+    # candidate streams keep pace: 2 candidates × ⌈4·256/(2·16)⌉ = 32 blocks each
+    assert [c["trials"] for c in c2["candidates"]] == [512, 512]
     # grid numbers: the injected exact h at the candidates
-    assert leg2.grid["success_worst_candidate"] == pytest.approx(h2w, abs=2e-3)
-    assert leg1.grid["success_at_candidates"][0] == pytest.approx(h1, abs=2e-3)
+    assert leg2.grid["success_min_candidates"] == pytest.approx(h2w, abs=2e-3)
+    assert leg1.grid["success_at_start"] == pytest.approx(h1, abs=2e-3)
     # cost and time statistics are populated and consistent
     assert leg1.cost["mean"] > 0 and leg1.time_to_goal["q50"] <= leg1.time_to_goal["q99"]
     assert 0.0 < leg1.saturated_share <= 1.0
     assert leg1.max_input == pytest.approx(BOUND)
+    assert leg1.exits + leg1.timeouts + leg1.from_arrivals.successes == 1024
     # progress: monotone and ending at the total
     assert calls and all(b[0] >= a[0] for a, b in zip(calls, calls[1:], strict=False))
     assert calls[-1][0] == calls[-1][1]
     json.dumps(cert.to_json())
 
 
-def test_same_certificate_on_one_and_two_workers(mission):
+@pytest.mark.parametrize("workers, window", [(1, 1), (2, 2), (2, 5)])
+def test_same_certificate_for_any_workers_and_window(mission, workers, window):
     legs, _, _ = mission
-    a, b = (certify(legs, [X0], control_rate=RATE, paths=300, seed=5, confidence=0.95,
-                    workers=w).to_json() for w in (1, 2))
-    assert a == b
+    ref = certify(legs, [X0], control_rate=RATE, paths=700, seed=5, confidence=0.95,
+                  require=0.6).to_json()
+    other = certify(legs, [X0], control_rate=RATE, paths=700, seed=5, confidence=0.95,
+                    require=0.6, workers=workers, window=window).to_json()
+    assert json.dumps(ref) == json.dumps(other)
 
 
-def test_require_pass_and_fail_with_early_stop(mission):
+def test_require_just_below_exact_passes_and_just_above_fails(mission):
     legs, _, (h1, h2w, _) = mission
     exact = h1 * h2w
-    easy = certify(legs, [X0], control_rate=RATE, paths=2048, seed=3, confidence=0.95,
-                   require=exact / 2, looks=3)
-    assert easy.decision == "PASS"
-    assert easy.settings["looks"] == [512, 1024, 2048]
-    assert easy.paths_used < 2048 * 3  # 3 candidate streams + end-to-end, stopped early
-    hard = certify(legs, [X0], control_rate=RATE, paths=2048, seed=4, confidence=0.95,
-                   require=min(1.0, exact + 0.25), looks=3)
-    assert hard.decision == "FAIL"
-    assert hard.mission_lower_bound < hard.required
+    for seed in (3, 4):
+        below = certify(legs, [X0], control_rate=RATE, paths=40000, seed=seed,
+                        confidence=0.95, require=exact - 0.03, composable=False)
+        above = certify(legs, [X0], control_rate=RATE, paths=40000, seed=seed,
+                        confidence=0.95, require=exact + 0.03, composable=False)
+        assert below.decision == "PASS" and below.mission.lower >= exact - 0.03
+        assert above.decision == "FAIL" and above.mission.upper < exact + 0.03
+        # stopped at the first block that decided
+        assert below.paths < 40000 and above.paths < 40960
+        assert below.composable_lower_bound is None
+
+
+def test_resumed_run_equals_one_longer_run(mission):
+    legs, _, _ = mission
+    short = certify(legs, [X0], control_rate=RATE, paths=512, seed=9)
+    resumed = certify(legs, [X0], control_rate=RATE, paths=1536, seed=9,
+                      resume=SamplingState.from_json(json.loads(json.dumps(
+                          short.state.to_json())), len(legs)))
+    whole = certify(legs, [X0], control_rate=RATE, paths=1536, seed=9)
+    assert json.dumps(resumed.to_json()) == json.dumps(whole.to_json())
+    with pytest.raises(ValueError, match="other options: seed"):
+        certify(legs, [X0], control_rate=RATE, paths=1536, seed=10, resume=short.state)
+
+
+def test_interrupted_run_keeps_its_blocks_and_resumes(mission):
+    legs, _, _ = mission
+    from navtool.core.sampling import local_runner
+
+    base = local_runner(legs)
+    rounds = []
+
+    def flaky(tasks):
+        rounds.append(len(tasks))
+        if len(rounds) == 3:
+            raise KeyboardInterrupt
+        yield from base(tasks)
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        certify(legs, [X0], control_rate=RATE, paths=2048, seed=12, runner=flaky)
+    partial = info.value.partial_certificate
+    assert partial.paths == 2 * 2 * 256  # two folded rounds of two blocks
+    resumed = certify(legs, [X0], control_rate=RATE, paths=2048, seed=12,
+                      resume=partial.state)
+    whole = certify(legs, [X0], control_rate=RATE, paths=2048, seed=12)
+    assert json.dumps(resumed.to_json()) == json.dumps(whole.to_json())
 
 
 def test_boundary_candidates_lie_on_the_goal_sphere():
@@ -124,7 +172,8 @@ def test_boundary_candidates_lie_on_the_goal_sphere():
 
 
 def test_with_the_project_closed_loop_solver(mission):
-    closed_loop = pytest.importorskip("navtool.core.closed_loop")
+    from navtool.core import closed_loop
+
     legs, table, (h1, h2w, _) = mission
     cert = certify(legs[:1], [X0], control_rate=RATE, paths=256, seed=1, confidence=0.95,
                    closed_loop_grid=lambda p: closed_loop.closed_loop_table(p, cells=200))
@@ -132,6 +181,7 @@ def test_with_the_project_closed_loop_solver(mission):
     # first-order upwind scheme at h = 0.01: within 0.02 of the exact h (its own
     # Richardson estimate is recorded in the table's meta)
     assert grid["success_at_candidates"][0] == pytest.approx(h1, abs=0.02)
+    assert "seconds" not in json.dumps(grid)  # no wall clock in a certificate
 
 
 def test_car_mission_structure():
@@ -145,24 +195,25 @@ def test_car_mission_structure():
     legs = [PlacedTable(table, Similarity.from_angle((0.0, 0.0), 1.0, 0.0), model),
             PlacedTable(table, Similarity.from_angle((1.2, 0.0), 2.0, 0.0), model)]
     cert = certify(legs, [-0.6, 0.0, 0.0], control_rate=100.0, paths=256, seed=2,
-                   confidence=0.9, screen_paths=256)
-    leg2 = cert.legs[1]
-    assert leg2.candidates["count"] == 64 and len(leg2.candidates["selected"]) == 3
+                   confidence=0.9)
+    comp = cert.legs[1].composable
+    assert len(comp["candidates"]) == 64 and cert.composable_candidates == 65
+    # every candidate sampled (no screening), one block each, and bounded
+    assert {c["trials"] for c in comp["candidates"]} == {16}
+    lows = [c["lower_bound"] for c in comp["candidates"]]
+    assert comp["lower_bound"] == min(lows) == lows[comp["worst_candidate"]]
     # the reported worst start is on ∂G_1 with a heading
     c, r = legs[0].goal()
-    assert np.linalg.norm(np.asarray(leg2.worst_start_state[:2]) - c) == pytest.approx(r)
-    assert leg2.kappa == {"leg": pytest.approx(0.5), "table": 1.0}
-    # the screening picked the lowest screening estimates
-    est = np.asarray(leg2.candidates["screen_estimates"])
-    assert est[leg2.candidates["selected"]].max() == np.sort(est)[2]
-    assert cert.mission_lower_bound <= cert.legs[0].worst_start.upper
+    assert np.linalg.norm(np.asarray(comp["worst_state"][:2]) - c) == pytest.approx(r)
+    assert cert.legs[1].kappa == {"leg": pytest.approx(0.5), "table": 1.0}
+    assert cert.composable_lower_bound <= cert.legs[0].composable["lower_bound"]
     json.dumps(cert.to_json())
 
 
 def test_grid_closed_loop_agrees_with_monte_carlo_2d():
-    closed_loop = pytest.importorskip("navtool.core.closed_loop")
     from test_simulate import annulus_table
 
+    from navtool.core import closed_loop
     from navtool.core.models import SingleIntegrator
     from navtool.core.transforms import Similarity
 

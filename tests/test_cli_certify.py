@@ -28,32 +28,46 @@ def test_certificate_file_and_pass(plan_1d, tmp_path):
     assert r.exit_code == 0, r.output
     assert "PASS" in r.output
     doc = json.loads(cert.read_text())
-    assert doc["format"] == "navtool.certificate/1" and doc["seed"] == 3
+    assert doc["format"] == "navtool.certificate/2" and doc["seed"] == 3
+    assert doc["status"] == "complete"
     leg = doc["legs"][0]
-    assert set(leg["success"]) >= {"estimate", "lower", "upper", "successes", "trials"}
-    s = leg["success"]
+    s = leg["success_from_arrivals"]
+    assert set(s) >= {"estimate", "lower", "upper", "successes", "trials"}
     assert s["lower"] <= s["estimate"] <= s["upper"] and s["successes"] <= s["trials"]
-    assert 0.0 <= doc["mission"]["lower_bound"] <= doc["mission"]["success_end_to_end"]["upper"]
+    m = doc["mission"]
+    assert 0.0 <= m["lower_bound"] <= m["success"]["estimate"] <= m["upper_bound"]
+    assert m["decision"] == "PASS" and m["lower_bound"] >= 0.01
+    assert "from this start" in m["statement"]
+    assert leg["failures"]["exits"] + leg["failures"]["timeouts"] == s["trials"] - s["successes"]
     assert len(doc["plan"]["sha256"]) == 64
 
 
-def test_fail_has_its_own_exit_code(plan_1d, tmp_path):
-    # the 1-D mission succeeds with probability well below 0.999999: the exact upper
-    # bounds of a few hundred paths fall below it, so the rule must decide FAIL
-    r = run("certify", plan_1d, "--paths", 256, "--no-grid", "-o", tmp_path / "c.json",
+def test_fail_and_undecided_have_their_own_exit_codes(plan_1d, tmp_path):
+    # the 1-D mission succeeds with probability ≈ 0.94 (docs/paper-results.md): the
+    # upper bound of a few hundred paths falls below 0.999999, so the rule decides FAIL
+    r = run("certify", plan_1d, "--paths", 512, "--no-grid", "-o", tmp_path / "c.json",
             "--require", 0.999999)
     assert r.exit_code == 3, r.output
     assert "FAIL" in r.output
+    # one block cannot tell 0.94 from a requirement next to it
+    r = run("certify", plan_1d, "--paths", 256, "--no-grid", "-o", tmp_path / "u.json",
+            "--require", 0.93)
+    assert r.exit_code == 4, r.output
+    assert json.loads((tmp_path / "u.json").read_text())["mission"]["decision"] == "UNDECIDED"
 
 
-def test_same_seed_same_certificate_on_one_and_two_workers(plan_1d, tmp_path):
-    docs = []
+def test_same_seed_same_bytes_on_one_and_two_workers(plan_1d, tmp_path):
+    data = []
     for w in (1, 2):
-        out = tmp_path / f"c{w}.json"
-        r = run("certify", plan_1d, "--paths", 256, "--no-grid", "--workers", w, "-o", out)
+        out = tmp_path / f"w{w}" / "c.json"
+        r = run("certify", plan_1d, "--paths", 700, "--workers", w, "-o", out,
+                "--require", 0.5)
         assert r.exit_code == 0, r.output
-        docs.append(json.loads(out.read_text()))
-    assert docs[0]["legs"] == docs[1]["legs"] and docs[0]["mission"] == docs[1]["mission"]
+        data.append(out.read_bytes())
+    assert data[0] == data[1]
+    out = tmp_path / "t.json"
+    assert run("certify", plan_1d, "--paths", 256, "--timings", "-o", out).exit_code == 0
+    assert json.loads(out.read_text())["timings"]["total_seconds"] > 0
 
 
 def test_json_output_and_grid_number(plan_1d, tmp_path):
@@ -62,7 +76,7 @@ def test_json_output_and_grid_number(plan_1d, tmp_path):
     assert r.exit_code == 0, r.output
     doc = json.loads(r.stdout)
     grid = doc["legs"][0]["grid_closed_loop"]
-    assert grid is not None and 0.0 <= grid["success_worst_candidate"] <= 1.0
+    assert grid is not None and 0.0 <= grid["success_at_start"] <= 1.0
 
 
 @pytest.mark.parametrize("content, needle", [
@@ -84,3 +98,65 @@ def test_missing_plan_and_bad_arguments(tmp_path):
     assert r.exit_code == 1 and "plan file not found" in r.output
     assert run("certify", tmp_path / "nope.json", "--confidence", 1.5).exit_code == 2
     assert run("certify", tmp_path / "nope.json", "--paths", 0).exit_code == 2
+
+
+def test_resume_extends_to_one_longer_run(plan_1d, tmp_path):
+    short, whole = tmp_path / "s" / "c.json", tmp_path / "w" / "c.json"
+    assert run("certify", plan_1d, "--paths", 512, "-o", short).exit_code == 0
+    r = run("certify", plan_1d, "--resume", short, "--paths", 1536)
+    assert r.exit_code == 0, r.output
+    assert run("certify", plan_1d, "--paths", 1536, "-o", whole).exit_code == 0
+    assert short.read_bytes() == whole.read_bytes()  # extended in place
+    # a resumed run keeps its options; another plan's certificate is refused
+    r = run("certify", plan_1d, "--resume", short, "--seed", 7)
+    assert r.exit_code == 2 and "--seed" in r.output
+    other = tmp_path / "other.plan.json"
+    other.write_text(plan_1d.read_text().replace('"seed": 1', '"seed": 2'))
+    before = short.read_bytes()
+    r = run("certify", other, "--resume", short, "-o", tmp_path / "x.json")
+    assert r.exit_code == 1 and "plan.sha256" in r.output and "another plan" in r.output
+    assert short.read_bytes() == before and not (tmp_path / "x.json").exists()
+
+
+def test_sigterm_keeps_a_checkpoint_and_resume_finishes_it(plan_1d, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    exe = [sys.executable, "-m", "navtool.cli.main"]
+    out = tmp_path / "run" / "c.json"
+    out.parent.mkdir()
+    proc = subprocess.Popen([*exe, "-q", "certify", str(plan_1d), "--paths", "400000",
+                             "--no-grid", "-o", str(out)], stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("navtool: interrupted (SIGTERM)")
+    cp = out.with_name("c.checkpoint.json")
+    assert "--resume" in lines[0] and str(cp) in lines[0]
+    assert not out.exists() and cp.is_file()
+    assert not [p for p in out.parent.iterdir() if p.name.endswith(".tmp")]
+    doc = json.loads(cp.read_text())
+    assert doc["status"] == "interrupted" and doc["output"] == str(out)
+    kept = doc["paths"]
+    # finish it with a smaller budget, and compare with an uninterrupted run
+    budget = kept + 512
+    r = subprocess.run([*exe, "-q", "certify", str(plan_1d), "--resume", str(cp),
+                        "--paths", str(budget), "--no-grid"], capture_output=True, text=True,
+                       cwd=tmp_path, env={**os.environ})
+    assert r.returncode == 0, r.stderr
+    assert out.is_file() and not cp.exists()
+    ref = tmp_path / "ref" / "c.json"
+    ref.parent.mkdir()
+    r = subprocess.run([*exe, "-q", "certify", str(plan_1d), "--paths", str(budget),
+                        "--no-grid", "-o", str(ref)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    a, b = json.loads(out.read_text()), json.loads(ref.read_text())
+    a["plan"].pop("file"), b["plan"].pop("file")
+    assert a == b

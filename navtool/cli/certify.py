@@ -1,13 +1,16 @@
-"""``navtool certify PLAN``: closed-loop Monte Carlo under bounded inputs, exact bounds.
+"""``navtool certify PLAN``: closed-loop Monte Carlo under bounded inputs, anytime-valid bounds.
 
-Exit codes: 0 — certified (PASS, or no ``--require`` given); 1 — error; 3 — FAIL (the
-requirement is shown not met at the stated confidence); 4 — undecided (``--paths`` ran
-out before the sequential rule could decide).
+Exit codes: 0 — done (PASS, or no ``--require`` given); 1 — error; 3 — FAIL (the
+end-to-end success from the start is shown below the requirement at the stated
+confidence); 4 — undecided (``--paths`` ran out before either was shown); 130/143 —
+interrupted by SIGINT/SIGTERM (the finished blocks are kept in a checkpoint that
+``--resume`` continues).
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -19,6 +22,9 @@ __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
 EXIT_FAIL = 3
 EXIT_UNDECIDED = 4
 
+#: Options a resumed run takes from the certificate it continues.
+_RESUMED = ("seed", "confidence", "require", "dt", "composable")
+
 
 def _probability(ctx, param, value):
     if value is None:
@@ -28,57 +34,129 @@ def _probability(ctx, param, value):
     return value
 
 
+def _step(ctx, param, value):
+    import math
+
+    if value is None:
+        return None
+    if not (math.isfinite(value) and 1e-9 <= value <= 10.0):
+        raise click.BadParameter("expected a step between 1e-9 and 10 seconds")
+    return value
+
+
 @click.command()
 @click.argument("plan", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--paths", type=click.IntRange(min=1), default=4000, show_default=True,
-              help="End-to-end paths (and the most per worst-start candidate).")
-@click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True,
-              help="Root seed of every random stream.")
+@click.option("--paths", type=click.IntRange(min=1, max=10**9), default=4000,
+              show_default=True,
+              help="Budget of end-to-end paths (rounded up to blocks of 256).")
+@click.option("--seed", type=click.IntRange(min=0, max=2**63 - 1), default=1,
+              show_default=True, help="Root seed of every random stream.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="certificate.json to write (default: PLAN's name with .certificate.json).")
 @click.option("--require", type=float, default=None, callback=_probability,
-              help="Required mission success probability: PASS/FAIL on the lower bound.")
+              help="Required mission success: PASS/FAIL from the end-to-end stream.")
 @click.option("--confidence", type=float, default=0.95, show_default=True,
-              callback=_probability, help="Confidence of every interval and of the bound.")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
+              callback=_probability, help="Confidence of every bound and of the verdict.")
+@click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
               help="Threads for the simulation (results do not depend on it).")
-@click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--dt", type=float, default=None, callback=_step,
               help="Euler–Maruyama step [s] (default: from Σ, the domains and the rate).")
 @click.option("--grid/--no-grid", default=True, show_default=True,
               help="Also solve the closed-loop PDE of every leg (the grid's number).")
 @click.option("--grid-cells", type=click.IntRange(min=16, max=1024), default=128,
               show_default=True, help="Cells of the closed-loop grid along the leg axis.")
+@click.option("--composable/--no-composable", default=True, show_default=True,
+              help="Also bound every leg from sampled starts on the previous goal set.")
+@click.option("--resume", "resume", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Continue the run of this certificate or checkpoint.")
+@click.option("--timings", is_flag=True, help="Record wall-clock seconds in the certificate.")
 @click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Draw sample paths over the plan and input histories to this image.")
 @click.option("--json", "as_json", is_flag=True, help="Print the certificate as JSON.")
 @click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Catalog folder (default: the shipped tables/).")
-def certify(plan: Path, paths: int, seed: int, output: Path | None, require: float | None,
-            confidence: float, workers: int | None, dt: float | None, grid: bool,
-            grid_cells: int, plot: Path | None, as_json: bool, tables_dir: Path | None) -> None:
+@click.pass_context
+def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path | None,
+            require: float | None, confidence: float, workers: int | None, dt: float | None,
+            grid: bool, grid_cells: int, composable: bool, resume: Path | None,
+            timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None) -> None:
     """Certify PLAN (plan.json) by simulating the bounded-input closed loop."""
     from navtool.core.certification import certify as run_certify
     from navtool.core.closed_loop import closed_loop_table
-    from navtool.io.certificate_file import certificate_json, write_certificate
+    from navtool.io.certificate_file import (
+        certificate_json,
+        checkpoint_path,
+        read_resume_state,
+        write_certificate,
+    )
     from navtool.io.plan_file import load_placed_legs, plan_sha256
 
     plan_dict, model, rate, legs = load_placed_legs(plan, tables_dir)
-    start = plan_dict["start"]
-    closed = None
-    if grid:
-        def closed(placed):
-            return closed_loop_table(placed, cells=grid_cells)
-
-    show = not quiet() and not as_json
-    with progress_bar("sampling paths", paths, enabled=show) as update:
-        cert = run_certify(legs, start, control_rate=rate, paths=paths, seed=seed,
-                           confidence=confidence, require=require, workers=workers,
-                           closed_loop_grid=closed, dt=dt,
-                           progress=lambda done, total: update(done, total))
-    doc = certificate_json(cert, plan_file=plan, plan_sha256=plan_sha256(plan), plan=plan_dict)
+    sha = plan_sha256(plan)
+    state = None
+    if resume is not None:
+        prev, state = read_resume_state(resume, len(legs), sha)
+        opts = state.options
+        stored = {"seed": opts["seed"], "confidence": opts["confidence"],
+                  "require": opts["required"], "dt": opts["dt"],
+                  "composable": opts["composable"]}
+        for name in _RESUMED:
+            given = ctx.get_parameter_source(name) != click.core.ParameterSource.DEFAULT
+            if given and ctx.params[name] != stored[name]:
+                raise click.BadParameter(
+                    f"the run to resume used {stored[name]!r}; a resumed run keeps its "
+                    "options", param_hint=f"--{name}")
+        seed, confidence, require = stored["seed"], stored["confidence"], stored["require"]
+        dt, composable = stored["dt"], stored["composable"]
+        if ctx.get_parameter_source("paths") == click.core.ParameterSource.DEFAULT:
+            paths = int(prev["settings"]["paths_budget"])
+        if output is None:
+            output = Path(prev.get("output") or resume)
     out = output or Path(plan.name.removesuffix(".json").removesuffix(".plan")
                          + ".certificate.json")
+    closed = None
+    grid_seconds = [0.0]
+    if grid:
+        def closed(placed):
+            t0 = time.perf_counter()
+            try:
+                return closed_loop_table(placed, cells=grid_cells)
+            finally:
+                grid_seconds[0] += time.perf_counter() - t0
+
+    show = not quiet() and not as_json
+    t_start = time.perf_counter()
+    try:
+        with progress_bar("sampling paths", paths, enabled=show) as update:
+            cert = run_certify(legs, plan_dict["start"], control_rate=rate, paths=paths,
+                               seed=seed, confidence=confidence, require=require,
+                               workers=workers, closed_loop_grid=closed, dt=dt,
+                               composable=composable, resume=state,
+                               window=max(2, workers or 2),
+                               progress=lambda done, total: update(done, total))
+    except BaseException as exc:  # noqa: B036 — keep the finished blocks, then re-raise
+        partial = getattr(exc, "partial_certificate", None)
+        if partial is None:
+            raise
+        cp = checkpoint_path(out)
+        write_certificate(certificate_json(partial, plan_file=plan, plan_sha256=sha,
+                                           plan=plan_dict, status="interrupted",
+                                           output=out), cp)
+        note = (f"{partial.paths} end-to-end paths kept in {cp}; continue with "
+                f"`navtool certify {plan} --resume {cp}`")
+        if hasattr(exc, "exit_code"):
+            exc.note = note
+            raise
+        click.echo(f"navtool: interrupted; {note}", err=True)
+        sys.exit(130)
+    seconds = time.perf_counter() - t_start
+    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0]}
+              if timings else None)
+    doc = certificate_json(cert, plan_file=plan, plan_sha256=sha, plan=plan_dict,
+                           timings=timing)
     write_certificate(doc, out)
+    if resume is not None and resume != out and resume == checkpoint_path(out):
+        resume.unlink(missing_ok=True)  # the checkpoint is now the certificate
     if plot is not None:
         _plot(plan_dict, doc, legs, rate, seed, plot, dt)
     if as_json:
@@ -88,7 +166,7 @@ def certify(plan: Path, paths: int, seed: int, output: Path | None, require: flo
     decision = doc["mission"]["decision"]
     if decision == "FAIL":
         sys.exit(EXIT_FAIL)
-    if require is not None and decision not in ("PASS", "FAIL"):
+    if require is not None and decision != "PASS":
         sys.exit(EXIT_UNDECIDED)
 
 
@@ -116,26 +194,31 @@ def _plot(plan_dict, doc, legs, rate, seed, path, dt) -> None:
     draw_certificate(plan_dict, doc, path, free, trajs, inputs)
 
 
+def _fmt(x, spec=".4f") -> str:
+    return "" if x is None else format(x, spec)
+
+
 def _print(doc: dict, out: Path, plot: Path | None) -> None:
     from rich.table import Table as RichTable
 
     conf = doc["confidence"]
     t = RichTable(title=f"certificate ({doc['paths']} paths, seed {doc['seed']}, "
-                        f"step {doc['step']:.2g} s, {conf:.0%} intervals)")
-    for col in ("leg", "success (from arrivals)", "worst start ≥", "grid h (worst)",
-                "E[cost]", "time q50 / q90 [s]", "max |u|", "saturated"):
+                        f"step {doc['step']:.2g} s, confidence {conf:g})")
+    for col in ("leg", "success (from arrivals)", "exits / timeouts", "composable ≥",
+                "grid h (min)", "E[cost]", "time q50 / q90 [s]", "max |u|", "saturated"):
         t.add_column(col, justify="right")
     for leg in doc["legs"]:
-        s = leg["success"]
+        s = leg["success_from_arrivals"]
         g = leg.get("grid_closed_loop") or {}
         tt = leg["time_to_goal"]
         cost = leg["control_cost"]
+        f = leg["failures"]
         t.add_row(
             str(leg["index"]),
-            f"{s['estimate']:.4f} [{s['lower']:.4f}, {s['upper']:.4f}]",
-            f"{leg['worst_start_lower_bound']:.4f}",
-            "" if g.get("success_worst_candidate") is None
-            else f"{g['success_worst_candidate']:.4f}",
+            f"{_fmt(s['estimate'])} [{_fmt(s['lower'])}, {_fmt(s['upper'])}]",
+            f"{f['exits']} / {f['timeouts']}",
+            _fmt((leg.get("composable") or {}).get("lower_bound")),
+            _fmt(g.get("success_min_dense")),
             "" if cost.get("mean") is None else f"{cost['mean']:.3g}",
             "" if tt.get("q50") is None else f"{tt['q50']:.3g} / {tt['q90']:.3g}",
             f"{leg['max_input']:.3g}", f"{leg['saturated_share']:.0%}",
@@ -143,13 +226,19 @@ def _print(doc: dict, out: Path, plot: Path | None) -> None:
     c = console()
     c.print(t)
     m = doc["mission"]
-    e = m["success_end_to_end"]
-    c.print(f"mission: end-to-end success {e['estimate']:.4f} "
-            f"[{e['lower']:.4f}, {e['upper']:.4f}]; rigorous lower bound "
-            f"{m['lower_bound']:.4f} at confidence {m['lower_bound_confidence']:.3f}")
+    e = m["success"]
+    c.print(f"mission: end-to-end success {_fmt(e['estimate'])} "
+            f"[{_fmt(m['lower_bound'])}, {_fmt(m['upper_bound'])}] — "
+            f"success ≥ {_fmt(m['lower_bound'])} at confidence {conf:g} from this start "
+            "(anytime-valid)", markup=False)
+    comp = doc.get("composable")
+    if comp:
+        c.print(f"composable bound (any hand-over, over {comp['candidates']} sampled "
+                f"starts): ≥ {comp['lower_bound']:.4f}", markup=False)
     if m.get("required") is not None:
         verdict = m.get("decision") or "UNDECIDED"
         style = {"PASS": "bold green", "FAIL": "bold red"}.get(verdict, "bold yellow")
         c.print(f"requirement P ≥ {m['required']}: [{style}]{verdict}[/] "
-                f"({m['paths_used']} paths)")
-    err_console().print(f"wrote {out}" + (f" and {plot}" if plot else ""))
+                f"({m['paths']} paths)")
+    err_console().print(f"wrote {out}" + (f" and {plot}" if plot else ""), markup=False,
+                        highlight=False)

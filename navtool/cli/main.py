@@ -13,19 +13,39 @@ import sys
 import click
 
 from navtool import __version__
-from navtool.errors import NavtoolError
+from navtool.errors import Interrupted, NavtoolError
 
 __all__ = ["cli"]
 
 
+def _raise_interrupted(signum, _frame):
+    raise Interrupted(signum)
+
+
 class _Group(click.Group):
-    """A group that turns navtool's errors into clean one-line failures."""
+    """A group that turns navtool's errors and signals into clean one-line failures."""
 
     def invoke(self, ctx: click.Context):
+        import signal
+
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[sig] = signal.signal(sig, _raise_interrupted)
+            except ValueError:  # not the main thread (e.g. a test runner's worker)
+                pass
         try:
             return super().invoke(ctx)
         except NavtoolError as exc:
             raise click.ClickException(str(exc)) from None
+        except Interrupted as exc:
+            name = signal.Signals(exc.signal_number).name
+            note = f"; {exc.note}" if exc.note else ""
+            click.echo(f"navtool: interrupted ({name}){note}", err=True)
+            ctx.exit(exc.exit_code)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 class _LazyGroup(_Group):

@@ -32,6 +32,8 @@ __all__ = [
     "SimulationResult",
     "Trajectory",
     "simulate",
+    "simulate_blocks",
+    "stream_state",
     "default_dt",
     "default_time_cap",
     "block_seeds",
@@ -321,7 +323,7 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
              seed: int | np.random.SeedSequence, workers: int | None = None,
              first_leg: int = 0, last_leg: int | None = None, record: int = 0,
              unbounded: bool = False, first_path: int = 0, boundary: str = "bridge",
-             controlled: bool = True) -> SimulationResult:
+             controlled: bool = True, block: int = BLOCK) -> SimulationResult:
     """Simulate the switched closed loop from many starts.
 
     Parameters
@@ -348,7 +350,7 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
     unbounded
         Apply u* without saturation.
     first_path
-        Index of the first path in the stream (a multiple of :data:`BLOCK`): a run of
+        Index of the first path in the stream (a multiple of ``block``): a run of
         paths ``[first_path, first_path + N)`` equals that slice of a longer run.
     boundary
         Exit-time correction of the integrator's discrete monitoring: ``"bridge"``
@@ -359,17 +361,60 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
         inside the step (its noise does not move the position).
     controlled
         False simulates the uncontrolled process (u = 0), for Feynman–Kac estimates.
+    block
+        Paths per random stream (default :data:`BLOCK`).
 
     Returns
     -------
     SimulationResult
     """
+    if first_path % block:
+        raise ValueError(f"first_path must be a multiple of {block}")
+    q0 = np.atleast_2d(np.asarray(starts, dtype=float))
+    n = q0.shape[0]
+    nblocks = (n + block - 1) // block
+    seeds = block_seeds(seed, first_path // block, nblocks)
+    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return simulate_blocks(
+        legs, q0, seeds, block=block, control_rate=control_rate, dt=dt, time_cap=time_cap,
+        workers=workers, first_leg=first_leg, last_leg=last_leg, record=record,
+        unbounded=unbounded, boundary=boundary, controlled=controlled,
+        seed_info={"entropy": str(root.entropy), "spawn_key": list(root.spawn_key),
+                   "first_path": int(first_path)})
+
+
+def stream_state(seed: int, stream: tuple[int, ...], block: int) -> np.ndarray:
+    """xoshiro256** state of block ``block`` of the stream ``SeedSequence(seed)`` → ``stream``.
+
+    The stream is the child with spawn key ``stream`` of the root seed; its block b is
+    that child's b-th child (as :func:`block_seeds`), so any set of (stream, block)
+    pairs can be simulated in one kernel call and still give every block its own
+    numbers.
+    """
+    child = np.random.SeedSequence(int(seed), spawn_key=(*stream, int(block)))
+    st = child.generate_state(4, np.uint64)
+    if not np.any(st):
+        st[0] = np.uint64(1)
+    return st
+
+
+def simulate_blocks(legs: Sequence[PlacedTable], starts: np.ndarray, seeds: np.ndarray, *,
+                    block: int, control_rate: float, dt: float | None = None,
+                    time_cap: float | Sequence[float] | None = None,
+                    workers: int | None = None, first_leg: int = 0,
+                    last_leg: int | None = None, record: int = 0, unbounded: bool = False,
+                    boundary: str = "bridge", controlled: bool = True,
+                    seed_info: dict | None = None) -> SimulationResult:
+    """Simulate paths in blocks, block b (paths ``[b·block, (b+1)·block)``) on ``seeds[b]``.
+
+    The engine under :func:`simulate`: ``seeds`` holds one xoshiro256** state per block
+    (e.g. from :func:`stream_state`, blocks of different streams side by side), and
+    ``starts`` one start per path. Other parameters as :func:`simulate`.
+    """
     n_legs = len(legs)
     last = n_legs - 1 if last_leg is None else int(last_leg)
     if not 0 <= first_leg <= last < n_legs:
         raise ValueError(f"need 0 <= first_leg <= last_leg < {n_legs}")
-    if first_path % BLOCK:
-        raise ValueError(f"first_path must be a multiple of {BLOCK}")
     period = 1.0 / float(control_rate)
     if dt is None:
         dt = default_dt(legs, control_rate)
@@ -382,13 +427,14 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
         raise ValueError(f"starts must have {ns} columns, got {q0.shape[1]}")
     q0 = np.ascontiguousarray(q0)
     n = q0.shape[0]
+    seeds = np.ascontiguousarray(np.array(seeds, dtype=np.uint64).reshape(-1, 4))
+    if seeds.shape[0] * block < n:
+        raise ValueError("need one seed per block of paths")
     if time_cap is None:
         caps = np.array([default_time_cap(p) for p in legs])
     else:
         caps = np.broadcast_to(np.asarray(time_cap, dtype=float), (n_legs,)).copy()
     cap_steps = np.maximum(1, np.ceil(caps / dt - 1e-9)).astype(np.int64)
-    nblocks = (n + BLOCK - 1) // BLOCK
-    seeds = block_seeds(seed, first_path // BLOCK, nblocks)
     outcome = np.zeros((n, n_legs), dtype=np.int8)
     time = np.zeros((n, n_legs))
     cost = np.zeros((n, n_legs))
@@ -407,7 +453,7 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
     if workers is not None:
         numba.set_num_threads(max(1, min(int(workers), numba.config.NUMBA_NUM_THREADS)))
     try:
-        K.run_paths(pk["kind"], pk["d"], pk["m"], BLOCK, seeds, q0, int(first_leg), last,
+        K.run_paths(pk["kind"], pk["d"], pk["m"], int(block), seeds, q0, int(first_leg), last,
                     pk["offs"], pk["rot"], pk["scale"], pk["angle"], pk["semi"], pk["expo"],
                     pk["pint"], pk["gmax"], pk["goal_c"], pk["goal_r"], pk["g_lower"],
                     pk["g_spacing"], pk["g_count"], pk["g_periodic"], pk["f_off"],
@@ -424,12 +470,10 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
                    rec_inputs[i, : rec_count[i]].copy(), rec_leg[i, : rec_count[i]].copy())
         for i in range(n_rec)
     ]
-    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     return SimulationResult(
         outcome=outcome, final_leg=final_leg, time=time, cost=cost, max_input=umax,
         saturated_time=sat, arrival=arrival, dt=float(dt), control_rate=float(control_rate),
         time_cap=caps, first_leg=int(first_leg), last_leg=last,
-        seed={"entropy": str(root.entropy), "spawn_key": list(root.spawn_key),
-              "first_path": int(first_path)},
+        seed=seed_info or {"blocks": int(seeds.shape[0])},
         unbounded=bool(unbounded), trajectories=trajectories,
     )
