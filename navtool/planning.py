@@ -22,11 +22,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from navtool import __version__
+from navtool.core.control import (
+    LawSpec,
+    default_margin,
+    hold_bound,
+    law_cells,
+    margin_leg,
+    max_margin,
+)
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 
-__all__ = ["PlanResult", "plan_mission"]
+__all__ = ["PlanResult", "plan_mission", "law_spec", "leg_laws"]
 
 
 @dataclass
@@ -37,6 +45,61 @@ class PlanResult:
     free_geometry: object | None
     ompl_seconds: float
     fitting_seconds: float
+    tables_seconds: float = 0.0
+
+
+def law_spec(mission) -> LawSpec:
+    """The mission's law: ``[law]`` values, or the documented defaults (core/control.py)."""
+    model, rate = mission.vehicle, mission.control_rate
+    choice = mission.law
+    cap = hold_bound(model, rate) if choice.input_cap is None else float(choice.input_cap)
+    if choice.margin is not None:
+        return LawSpec(float(choice.margin), cap, "mission file [law] margin")
+    if isinstance(model, DubinsCar):
+        return LawSpec(0.0, cap, "car: no margin (docs/car.md)")
+    return LawSpec(default_margin(model, rate, cap), cap,
+                   "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)")
+
+
+def leg_laws(placements, model, spec: LawSpec, workers: int = 2) -> list[dict]:
+    """Per leg: its margin δ_i = min(δ, what the leg admits), law table and lookup scale.
+
+    ``placements`` are (canonical leg, Similarity) pairs. Law tables come from the table
+    cache or are solved now (:mod:`navtool.io.table_cache`), ``workers`` at a time.
+    Returns dicts with ``margin``, ``scale`` (λ), ``table`` (a Table or None for δ = 0),
+    ``spec`` (the law leg, cells) and ``cache_hit``.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from navtool.io.table_cache import solved_table
+
+    jobs = []
+    for leg, tr in placements:
+        margin = min(spec.margin, max_margin(leg, tr.scale))
+        if margin <= 0.0:
+            jobs.append((0.0, None, 1.0, 0))
+            continue
+        law_leg, lam = margin_leg(leg, tr.scale, margin, model)
+        cells = law_cells(law_leg, tr.scale / lam, model.sigma,
+                          min(float(model.input_bound), spec.input_cap))
+        jobs.append((margin, law_leg, lam, cells))
+
+    def solve(job):
+        margin, law_leg, lam, cells = job
+        if law_leg is None:
+            return None, False
+        heading = cells // 2 if law_leg.model == "dubins" else 0
+        return solved_table(law_leg, cells, heading)
+
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        solved = list(pool.map(solve, jobs))
+    out = []
+    for (margin, law_leg, lam, cells), (table, hit) in zip(jobs, solved, strict=True):
+        out.append({"margin": margin, "scale": lam, "table": table, "cache_hit": hit,
+                    "spec": None if law_leg is None else
+                    {"leg": law_leg.to_json(), "cells": cells,
+                     "heading_cells": cells // 2 if law_leg.model == "dubins" else 0}})
+    return out
 
 
 def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.ndarray]:
@@ -64,7 +127,7 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
 
 
 def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
-    """Plan a mission end to end; return the plan dict (format ``navtool.plan/1``)."""
+    """Plan a mission end to end; return the plan dict (format ``navtool.plan/2``)."""
     from navtool.core.domains import fit_legs
 
     say = progress or (lambda _msg: None)
@@ -96,8 +159,13 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
         start_margin=start_margin(mission),
     )
     t2 = time.perf_counter()
+    say("solving the law tables")
+    spec = law_spec(mission)
+    laws = leg_laws([(shapes[fl.shape_index], fl.transform) for fl in fitted_legs], model,
+                    spec)
+    t3 = time.perf_counter()
     legs = []
-    for fl in fitted_legs:
+    for fl, law in zip(fitted_legs, laws, strict=True):
         shape = shapes[fl.shape_index]
         kappa_leg = None
         if isinstance(model, DubinsCar):
@@ -107,17 +175,22 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
             entry, ratio = catalog.select(shape)
         table_json = {"id": entry.id, "sha256": entry.sha256,
                       "transform": fl.transform.to_json()}
-        expected_cost = fl.objective if fl.objective_kind == "cost" else None
+        table = catalog.load(entry.id, entry.sha256)
+        placed = PlacedTable(table, fl.transform, model, law["table"], law["scale"],
+                             spec.input_cap)
+        q0 = np.asarray(fl.start_center, dtype=float)
         if kappa_leg is not None:
-            # the fit scored the car's shapes with one κ; the leg uses its nearest-κ table
-            table = catalog.load(entry.id, entry.sha256)
-            placed = PlacedTable(table, fl.transform, model)
-            q0 = np.asarray(fl.start_center, dtype=float)
-            heading = fl.transform.angle  # facing along the leg: canonical θ = 0
-            g0 = placed.success(np.array([[q0[0], q0[1], heading]]))[0]
-            expected_cost = float(-np.log(g0)) if g0 > 0 else None
+            # facing along the leg: canonical θ = 0
+            q0 = np.array([q0[0], q0[1], fl.transform.angle])
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
+        # the law's own cost oracle: −log g_δ at the start waypoint (DESIGN.md §2)
+        g0 = float(placed.law_success(q0[None, :])[0])
+        expected_cost = float(-np.log(g0)) if g0 > 0 else None
+        law_json = {"margin": law["margin"], "scale": law["scale"], "table": None}
+        if law["table"] is not None:
+            law_json["table"] = {**law["spec"], "id": law["table"].id,
+                                 "sha256": law["table"].content_sha256()}
         legs.append({
             "index": len(legs) + 1,
             "start": {"center": list(map(float, fl.start_center)),
@@ -126,6 +199,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
                      "radius": float(fl.goal_radius)},
             "domain": fl.domain.to_json(),
             "table": table_json,
+            "law": law_json,
             "expected_cost": _finite(expected_cost),
             "domain_area": fl.domain.area(),
         })
@@ -135,6 +209,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
         "mission": {"file": str(mission.source), "sha256": mission.sha256,
                     "name": mission.name},
         "vehicle": vehicle_to_json(model, mission.control_rate),
+        "law": spec.to_json(),
         "start": list(map(float, start)),
         "goal": {"center": list(map(float, goal[:d])), "radius": float(mission.goal_radius)},
         "waypoints": [list(map(float, w)) for w in waypoints],
@@ -146,7 +221,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
                     "shapes_considered": len(shapes)},
     }
     geom = getattr(space, "geometry", None) if d == 2 else None
-    return PlanResult(plan, geom, t1 - t0, t2 - t1)
+    return PlanResult(plan, geom, t1 - t0, t2 - t1, t3 - t2)
 
 
 def _route(mission, space, start, goal, turning):
@@ -186,22 +261,24 @@ def _route(mission, space, start, goal, turning):
 def start_margin(mission) -> float:
     """Least distance from a leg's start set to its domain's wall.
 
-    ``planner.start_margin`` if given; otherwise, for the integrator, 4σ²/B: near a wall
-    the optimal input σ²|∇log g| ≈ σ²/d exceeds the bound B where d < σ²/B, and the
-    process conditioned to succeed reaches distance δ from a wall it starts D away from
-    with probability ≈ δ/D (the Bessel-3 picture), so starting ≥ 4σ²/B inside keeps the
-    saturated zone rarely visited. For the car, two turning radii 2v/ω_max (it cannot
-    turn away from a wall in less). Unbounded inputs: 0.
+    ``planner.start_margin`` if given; otherwise, for the integrator, δ + 2σ²/B_eff with
+    δ the law's margin and B_eff = min(B, input cap): the start set must lie inside the
+    margin-shrunk domain the law is optimal for, and there clear of its saturated wall
+    layer (near a wall the input σ²|∇log g| ≈ σ²/d reaches B_eff where d < σ²/B_eff,
+    and a path started D away comes within d with probability ≈ d/D, the Bessel-3
+    picture). For the car, two turning radii 2v/ω_max (it cannot turn away from a wall
+    in less). Unbounded inputs and no margin: 0.
     """
     spec = mission.planner.start_margin
     if spec is not None:
         return float(spec)
     model = mission.vehicle
-    if not math.isfinite(model.input_bound):
-        return 0.0
+    law = law_spec(mission)
     if isinstance(model, DubinsCar):
-        return 2.0 * model.speed / model.input_bound
-    return 4.0 * model.sigma**2 / model.input_bound
+        return 2.0 * model.speed / model.input_bound if math.isfinite(model.input_bound) \
+            else 0.0
+    bound = min(float(model.input_bound), law.input_cap)
+    return law.margin + (2.0 * model.sigma**2 / bound if math.isfinite(bound) else 0.0)
 
 
 def _finite(x) -> float | None:

@@ -1,4 +1,4 @@
-"""An independent checker of a plan (format ``navtool.plan/1``) against its mission.
+"""An independent checker of a plan (format ``navtool.plan/2``) against its mission.
 
 Nothing here uses :mod:`navtool.core.geometry` or :mod:`navtool.core.domains`: the
 obstacles are rebuilt from the mission's parsed primitives (circles, boxes, polygons,
@@ -257,7 +257,7 @@ def check_plan(plan: dict, mission, *, tables_dir: str | Path | None = None,
     wps = np.asarray(plan["waypoints"], dtype=float)
     start = np.asarray(mission.start, dtype=float)
     goal = np.asarray(mission.goal, dtype=float)
-    if plan.get("format") != "navtool.plan/1":
+    if plan.get("format") != "navtool.plan/2":
         bad(f"format is {plan.get('format')!r}")
     if not np.array_equal(np.asarray(plan["start"], dtype=float), start):
         bad(f"plan start {plan['start']} differs from the mission's {start.tolist()}")

@@ -21,6 +21,19 @@ def plan_1d(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def plan_1d_paper_law(tmp_path_factory):
+    """particle_1d with the paper's law (no margin, no cap): success ≈ 0.94 at 100 Hz."""
+    folder = tmp_path_factory.mktemp("paper")
+    mission = folder / "particle_paper.toml"
+    mission.write_text((REPO / "missions" / "particle_1d.toml").read_text()
+                       + '\n[law]\nmargin = 0\ninput_cap = "none"\n')
+    out = folder / "particle_paper.plan.json"
+    r = run("-q", "plan", mission, "-o", out)
+    assert r.exit_code == 0, r.output
+    return out
+
+
 def test_certificate_file_and_pass(plan_1d, tmp_path):
     cert = tmp_path / "c.json"
     r = run("certify", plan_1d, "--paths", 256, "--seed", 3, "--no-grid", "-o", cert,
@@ -42,16 +55,16 @@ def test_certificate_file_and_pass(plan_1d, tmp_path):
     assert len(doc["plan"]["sha256"]) == 64
 
 
-def test_fail_and_undecided_have_their_own_exit_codes(plan_1d, tmp_path):
-    # the 1-D mission succeeds with probability ≈ 0.94 (docs/paper-results.md): the
-    # upper bound of a few hundred paths falls below 0.999999, so the rule decides FAIL
-    r = run("certify", plan_1d, "--paths", 512, "--no-grid", "-o", tmp_path / "c.json",
-            "--require", 0.999999)
+def test_fail_and_undecided_have_their_own_exit_codes(plan_1d_paper_law, tmp_path):
+    # with the paper's law the 1-D mission succeeds with probability ≈ 0.94 (docs/law.md):
+    # the upper bound of a few hundred paths falls below 0.999999: the rule decides FAIL
+    r = run("certify", plan_1d_paper_law, "--paths", 512, "--no-grid", "-o",
+            tmp_path / "c.json", "--require", 0.999999)
     assert r.exit_code == 3, r.output
     assert "FAIL" in r.output
     # one block cannot tell 0.94 from a requirement next to it
-    r = run("certify", plan_1d, "--paths", 256, "--no-grid", "-o", tmp_path / "u.json",
-            "--require", 0.93)
+    r = run("certify", plan_1d_paper_law, "--paths", 256, "--no-grid", "-o",
+            tmp_path / "u.json", "--require", 0.93)
     assert r.exit_code == 4, r.output
     assert json.loads((tmp_path / "u.json").read_text())["mission"]["decision"] == "UNDECIDED"
 
@@ -81,7 +94,7 @@ def test_json_output_and_grid_number(plan_1d, tmp_path):
 
 @pytest.mark.parametrize("content, needle", [
     ("{not json", "not valid JSON (line 1"),
-    ('{"format": "navtool.plan/9"}', "format: expected 'navtool.plan/1'"),
+    ('{"format": "navtool.plan/9"}', "format: expected 'navtool.plan/2'"),
 ])
 def test_bad_plan_files(tmp_path, content, needle):
     bad = tmp_path / "bad.plan.json"

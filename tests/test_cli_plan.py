@@ -286,7 +286,7 @@ def test_json_output_is_the_plan_and_only_json(good_run):
     r, _, out, _, _ = good_run
     assert r.exit_code == 0, r.output
     data = json.loads(r.stdout)  # the whole of stdout is one JSON document
-    assert data["format"] == "navtool.plan/1"
+    assert data["format"] == "navtool.plan/2"
     assert data == json.loads(out.read_text())
     assert len(data["legs"]) >= 1
 
@@ -319,4 +319,4 @@ def test_default_output_name(tmp_path):
         r = CliRunner().invoke(cli, ["-q", "plan", "m.toml"])
         assert r.exit_code == 0, r.output
         assert r.stdout == ""
-        assert json.loads(Path("m.plan.json").read_text())["format"] == "navtool.plan/1"
+        assert json.loads(Path("m.plan.json").read_text())["format"] == "navtool.plan/2"

@@ -160,6 +160,11 @@ def _missions() -> dict[str, list[PlacedTable]]:
     if solved is not None:
         out["solved"] = [PlacedTable(solved, Similarity.from_angle((-3.0, 4.0), 2.0, 1.0),
                                      SingleIntegrator(2, 0.5, 0.6))]
+        # the hold-aware law: its own table read at λy, the input capped below B
+        out["law"] = [PlacedTable(corridor_table(), Similarity.from_angle((1.0, 2.0), 2.5, 0.4),
+                                  SingleIntegrator(2, 0.5, 2.0), solved, 1.08, 1.3),
+                      PlacedTable(ann, Similarity.from_angle((4.0, 3.0), 2.0, -0.3),
+                                  SingleIntegrator(2, 0.5, 2.0), ann, 1.02, 1.3)]
     return out
 
 
@@ -847,8 +852,10 @@ def _write_plan(tmp: Path, legs: list[PlacedTable], rate: float, name: str) -> P
             "domain": dom.to_json(),
             "table": {"id": placed.table.id, "sha256": shas[placed.table.id],
                       "transform": placed.transform.to_json()},
+            "law": {"margin": 0.0, "scale": 1.0, "table": None},
         })
     plan = {"format": PLAN_FORMAT, "vehicle": vehicle_to_json(legs[0].model, rate),
+            "law": {"margin": 0.0, "input_cap": None},
             "mission": {"name": name}, "waypoints": [], "legs": plan_legs}
     path = tmp / "plan.json"
     write_plan(plan, path)

@@ -199,7 +199,7 @@ def test_same_mission_twice_gives_identical_bytes(tmp_path):
     assert proc.returncode == 0, proc.stderr
     data = [o.read_bytes() for o in outs]
     assert data[0] == data[1] == data[2]
-    assert b'"navtool.plan/1"' in data[0]
+    assert b'"navtool.plan/2"' in data[0]
 
 
 # --------------------------------------------------------- random workspaces

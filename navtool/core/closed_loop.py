@@ -5,7 +5,8 @@ solves the linear PDE of the uncontrolled problem with the added drift G·sat(u*
 (DESIGN.md §2). In canonical units (x = ℓ x̃, t = t̃/σ²):
 
 * integrator: ½Δh + β·∇h = 0, β = ℓ Rᵀ sat_B(u*)/σ² = sat_{Bℓ/σ²}(c), with
-  c = ∇log g the table's control field (u* = σ² R c/ℓ);
+  c the law's canonical field (u* = σ² R c/ℓ; c = ∇log g for the paper's law,
+  Λ (∇log g)(Λy) for the margin-shrunk law of :mod:`navtool.core.control`);
 * car: κ cos θ ∂x h + κ sin θ ∂y h + ½∂θθ h + β ∂θ h = 0, β = sat_{ω_max/σ²}(c),
   solved at the leg's *true* κ = v/(σ²ℓ), not the table's, so the effect of choosing
   the nearest catalog κ shows in h.
@@ -30,9 +31,10 @@ __all__ = ["closed_loop_table", "canonical_bound"]
 def canonical_bound(placed: PlacedTable) -> float:
     """The input bound in canonical units: Bℓ/σ² (integrator) or ω_max/σ² (car)."""
     model = placed.model
+    bound = placed.effective_bound
     if isinstance(model, DubinsCar):
-        return model.input_bound / model.sigma**2
-    return model.input_bound * placed.transform.scale / model.sigma**2
+        return bound / model.sigma**2
+    return bound * placed.transform.scale / model.sigma**2
 
 
 def closed_loop_table(placed: PlacedTable, cells: int = 128, heading_cells: int = 48) -> Table:
@@ -63,7 +65,7 @@ def closed_loop_table(placed: PlacedTable, cells: int = 128, heading_cells: int 
         leg = replace(table.leg, kappa=kappa)
 
         def turn(points: np.ndarray) -> np.ndarray:
-            _, c = table.evaluate(points)
+            c = placed.law_field(points)
             return np.clip(c[:, 0], -bound, bound)
 
         return solve_car(leg, cells, heading_cells, turn_drift=turn)
@@ -71,7 +73,7 @@ def closed_loop_table(placed: PlacedTable, cells: int = 128, heading_cells: int 
     from navtool.core.pde_integrator import solve_integrator
 
     def drift(points: np.ndarray) -> np.ndarray:
-        _, c = table.evaluate(points)
+        c = placed.law_field(points)
         if not math.isfinite(bound):
             return c
         norm = np.linalg.norm(c, axis=1, keepdims=True)

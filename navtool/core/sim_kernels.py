@@ -406,7 +406,8 @@ def _to_world(kind, d, leg, y, xw, offs, rot, scale, angle):
 
 @numba.njit(cache=True)
 def control_world(kind, d, m, leg, states, offs, rot, scale, angle, fields, f_off, f_ncell,
-                  g_lower, g_spacing, g_count, g_periodic, sigma, bound, saturate, out):
+                  g_lower, g_spacing, g_count, g_periodic, lscale, sigma, bound, saturate,
+                  out):
     """Applied world inputs at world states, by the kernel's own code path (for tests)."""
     ns = g_lower.shape[1]
     y = np.zeros(3)
@@ -415,9 +416,14 @@ def control_world(kind, d, m, leg, states, offs, rot, scale, angle, fields, f_of
     s2 = sigma * sigma
     for p in range(states.shape[0]):
         _to_canonical(kind, d, leg, states[p], y, offs, rot, scale, angle)
+        z2 = y[2] * lscale[leg, 2] if kind == 0 else y[2]
         v0, v1, v2 = interp3(fields, f_off[leg], f_ncell[leg], m, ns, l0, h0, n0, p0,
-                             l1, h1, n1, p1, l2, h2, n2, p2, y[0], y[1], y[2])
+                             l1, h1, n1, p1, l2, h2, n2, p2, y[0] * lscale[leg, 0],
+                             y[1] * lscale[leg, 1], z2)
         if kind == 0:
+            v0 *= lscale[leg, 0]
+            v1 *= lscale[leg, 1]
+            v2 *= lscale[leg, 2]
             b0, b1, b2, _, _, _ = integrator_input(v0, v1, v2, d, s2, scale[leg], bound,
                                                    saturate)
             for j in range(d):
@@ -471,7 +477,8 @@ def _record(p, kind, d, m, leg, y, point, drift, offs, rot, scale, angle, t_now,
 @numba.njit
 def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pint, gmax,
                     goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell,
-                    fields, sigma, bound, controlled, saturate, dt, hold, cap, shift, bridge, t0,
+                    fields, lscale, sigma, bound, controlled, saturate, dt, hold, cap, shift,
+                    bridge, t0,
                     point, cvals, drift, idx, idx1, wts, strides,
                     rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
     """One integrator leg from canonical y (updated). Returns (outcome, steps, cost, umax, sat)."""
@@ -482,6 +489,9 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
     fnc = f_ncell[leg]
     gl0, gh0, gn0, gp0, gl1, gh1, gn1, gp1, gl2, gh2, gn2, gp2 = grid_scalars(
         g_lower, g_spacing, g_count, g_periodic, leg)
+    la0 = lscale[leg, 0]
+    la1 = lscale[leg, 1]
+    la2 = lscale[leg, 2]
     a0 = 1.0 / semi[leg, 0]
     a1 = 1.0 / semi[leg, 1] if d > 1 else 0.0
     a2 = 1.0 / semi[leg, 2] if d > 2 else 0.0
@@ -534,8 +544,10 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
             countdown = hold
             if controlled:
                 v0, v1, v2 = interp3(fields, foff, fnc, m, d, gl0, gh0, gn0, gp0, gl1,
-                                     gh1, gn1, gp1, gl2, gh2, gn2, gp2, y0, y1, y2)
-                e0, e1, e2, rate, unorm, sat = integrator_input(v0, v1, v2, d, s2, ell,
+                                     gh1, gn1, gp1, gl2, gh2, gn2, gp2, la0 * y0, la1 * y1,
+                                     la2 * y2)
+                e0, e1, e2, rate, unorm, sat = integrator_input(la0 * v0, la1 * v1,
+                                                                la2 * v2, d, s2, ell,
                                                                 bound, saturate)
                 drift[0] = e0
                 drift[1] = e1
@@ -616,7 +628,7 @@ def _leg_integrator(p, d, m, leg, y, st, offs, rot, scale, angle, semi, expo, pi
 @numba.njit
 def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
              goal_c, goal_r, g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell,
-             fields, sigma, speed, bound, controlled, saturate, dt, hold, cap, t0,
+             fields, lscale, sigma, speed, bound, controlled, saturate, dt, hold, cap, t0,
              point, cvals, drift, idx, idx1, wts, strides,
              rec_states, rec_inputs, rec_t, rec_leg, rec_count, rec_meta):
     """One car leg from canonical (x, y, θ) (updated). Returns (outcome, time, cost, umax, sat)."""
@@ -659,8 +671,8 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
             countdown = hold
             if controlled:
                 v0, _, _ = interp3(fields, foff, fnc, 1, 3, gl0, gh0, gn0, gp0, gl1, gh1,
-                                   gn1, gp1, gl2, gh2, gn2, gp2, y[0], y[1],
-                                   y[2] % TWO_PI)
+                                   gn1, gp1, gl2, gh2, gn2, gp2, lscale[leg, 0] * y[0],
+                                   lscale[leg, 1] * y[1], y[2] % TWO_PI)
                 om, rate, unorm, sat = car_input(v0, s2, bound, saturate)
                 drift[2] = om
                 om_dt = om * dt
@@ -724,7 +736,7 @@ def _leg_car(p, leg, y, st, offs, rot, scale, angle, semi, expo, pint,
 @numba.njit(parallel=True, cache=True)
 def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
               offs, rot, scale, angle, semi, expo, pint, gmax, goal_c, goal_r,
-              g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell, fields,
+              g_lower, g_spacing, g_count, g_periodic, f_off, f_ncell, fields, lscale,
               sigma, speed, bound, controlled, saturate, dt, hold, cap_steps, shift, bridge,
               outcome, time, cost, umax, sat_time, arrival, final_leg,
               rec_states, rec_inputs, rec_t, rec_leg, rec_count, threads):
@@ -763,6 +775,7 @@ def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
         g_periodic_t = g_periodic.copy()
         f_off_t = f_off.copy()
         f_ncell_t = f_ncell.copy()
+        lscale_t = lscale.copy()
         for b in range(c, nblocks, nchunks):
             st = seeds[b].copy()
             y = np.zeros(max(ns, 3))
@@ -792,7 +805,7 @@ def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
                             p, d, m, leg, y, st, offs_t, rot_t, scale_t, angle_t, semi_t,
                             expo_t, pint_t, gmax_t, goal_c_t, goal_r_t, g_lower_t,
                             g_spacing_t, g_count_t, g_periodic_t, f_off_t, f_ncell_t,
-                            fields_t, sigma, bound, controlled, saturate, dt, hold,
+                            fields_t, lscale_t, sigma, bound, controlled, saturate, dt, hold,
                             cap_steps[leg], shift_t, bridge, t_mission, point, cvals, drift,
                             idx, idx1, wts, strides, rec_states, rec_inputs, rec_t, rec_leg,
                             rec_count, rec_meta)
@@ -801,7 +814,8 @@ def run_paths(kind, d, m, block, seeds, starts, first_leg, last_leg,
                         res, t_leg, c_leg, u_leg, s_leg = _leg_car(
                             p, leg, y, st, offs_t, rot_t, scale_t, angle_t, semi_t, expo_t,
                             pint_t, goal_c_t, goal_r_t, g_lower_t, g_spacing_t, g_count_t,
-                            g_periodic_t, f_off_t, f_ncell_t, fields_t, sigma, speed, bound,
+                            g_periodic_t, f_off_t, f_ncell_t, fields_t, lscale_t, sigma, speed,
+                            bound,
                             controlled, saturate, dt, hold, cap_steps[leg], t_mission, point,
                             cvals, drift, idx, idx1, wts, strides, rec_states, rec_inputs,
                             rec_t, rec_leg, rec_count, rec_meta)

@@ -237,9 +237,12 @@ def pack_legs(legs: Sequence[PlacedTable], dt: float, boundary: str = "bridge") 
     model = legs[0].model
     kind = _model_kind(model)
     d = legs[0].table.leg.dim
+    bound = float(legs[0].effective_bound)
     for placed in legs:
         if placed.model != model or placed.table.leg.dim != d:
             raise ValueError("all legs of a mission must share one vehicle model")
+        if float(placed.effective_bound) != bound:
+            raise ValueError("all legs of a mission must share one input bound")
     ns = 3 if kind == 1 else d
     m = 1 if kind == 1 else d
     n = len(legs)
@@ -259,10 +262,11 @@ def pack_legs(legs: Sequence[PlacedTable], dt: float, boundary: str = "bridge") 
     g_periodic = np.zeros((n, ns), dtype=np.bool_)
     f_off = np.zeros(n, dtype=np.int64)
     f_ncell = np.zeros(n, dtype=np.int64)
+    lscale = np.ones((n, 3))
     chunks = []
     pos = 0
     for i, placed in enumerate(legs):
-        leg, table, tr = placed.table.leg, placed.table, placed.transform
+        leg, table, tr = placed.table.leg, placed.law, placed.transform
         if table.grid.ndim != ns:
             raise ValueError(f"leg {i}: table grid has {table.grid.ndim} axes, need {ns}")
         offs[i] = tr.offset
@@ -276,6 +280,7 @@ def pack_legs(legs: Sequence[PlacedTable], dt: float, boundary: str = "bridge") 
         gmax[i] = p * np.sqrt(np.sum(1.0 / np.asarray(leg.semi_axes) ** 2)) * 1.01
         goal_c[i] = leg.goal_center
         goal_r[i] = leg.goal_radius
+        lscale[i, :d] = float(placed.law_scale)
         lo, sp, ct, per = table.grid.as_arrays()
         g_lower[i], g_spacing[i], g_count[i], g_periodic[i] = lo, sp, ct, per
         flat = np.ascontiguousarray(table.control, dtype=np.float64).reshape(-1)
@@ -295,8 +300,8 @@ def pack_legs(legs: Sequence[PlacedTable], dt: float, boundary: str = "bridge") 
         "expo": expo, "pint": pint, "gmax": gmax, "goal_c": goal_c, "goal_r": goal_r,
         "g_lower": g_lower, "g_spacing": g_spacing, "g_count": g_count,
         "g_periodic": g_periodic, "f_off": f_off, "f_ncell": f_ncell,
-        "fields": np.concatenate(chunks), "sigma": sigma,
-        "speed": float(getattr(model, "speed", 0.0)), "bound": float(model.input_bound),
+        "fields": np.concatenate(chunks), "sigma": sigma, "lscale": lscale,
+        "speed": float(getattr(model, "speed", 0.0)), "bound": bound,
         "shift": shift, "bridge": kind == 0 and boundary == "bridge",
     }
 
@@ -314,7 +319,7 @@ def kernel_inputs(legs: Sequence[PlacedTable], leg: int, states: np.ndarray,
     K.control_world(pk["kind"], pk["d"], pk["m"], leg, q, pk["offs"], pk["rot"],
                     pk["scale"], pk["angle"], pk["fields"], pk["f_off"], pk["f_ncell"],
                     pk["g_lower"], pk["g_spacing"], pk["g_count"], pk["g_periodic"],
-                    pk["sigma"], pk["bound"], not unbounded, out)
+                    pk["lscale"], pk["sigma"], pk["bound"], not unbounded, out)
     return out
 
 
@@ -457,8 +462,8 @@ def simulate_blocks(legs: Sequence[PlacedTable], starts: np.ndarray, seeds: np.n
                     pk["offs"], pk["rot"], pk["scale"], pk["angle"], pk["semi"], pk["expo"],
                     pk["pint"], pk["gmax"], pk["goal_c"], pk["goal_r"], pk["g_lower"],
                     pk["g_spacing"], pk["g_count"], pk["g_periodic"], pk["f_off"],
-                    pk["f_ncell"], pk["fields"], pk["sigma"], pk["speed"], pk["bound"],
-                    bool(controlled), not unbounded, float(dt), hold, cap_steps,
+                    pk["f_ncell"], pk["fields"], pk["lscale"], pk["sigma"], pk["speed"],
+                    pk["bound"], bool(controlled), not unbounded, float(dt), hold, cap_steps,
                     pk["shift"], pk["bridge"], outcome, time, cost, umax, sat, arrival,
                     final_leg,
                     rec_states, rec_inputs, rec_t, rec_leg, rec_count,

@@ -220,21 +220,89 @@ class Table:
 
 @dataclass(frozen=True, eq=False)
 class PlacedTable:
-    """A table placed on a real leg by a similarity map.
+    r"""A table placed on a real leg by a similarity map, with the law that drives it.
+
+    ``table`` defines the leg: the domain D_i, the goal G_i and the paper's success
+    function g (eq. 7–8), placed by ``transform``. The feedback law reads
+    ``law_table`` (default: ``table``) at λ·y, y the canonical position in ``table``'s
+    frame: the hold-aware law (:mod:`navtool.core.control`) uses the success function
+    g_δ of the margin-shrunk domain D_i^δ — same centre, rotation and goal, semi-axes
+    ℓa_k − δ — solved as its own canonical leg of scale ℓ_δ = ℓ(1 − δ/ℓ), so
+    λ = ℓ/ℓ_δ and
+
+    .. math:: u^* = \sigma^2 R\, \lambda\, c_\delta(\lambda y) / \ell
+
+    (integrator; car: ω* = σ² ∂θ log g_δ(λy, θ)). λ = 1 and ``law_table = table`` is
+    the paper's law on D_i itself.
 
     Parameters
     ----------
     table
-        The canonical table.
+        The canonical table of the leg's domain and goal.
     transform
         world = offset + ℓ R canonical (positions); θ_world = θ + angle (car).
     model
         The vehicle (its σ sets the law's gain u* = σ² ...).
+    law_table
+        The table the law reads (None: ``table``).
+    law_scale
+        λ ≥ 1: the law reads ``law_table`` at canonical position λ·y.
+    input_cap
+        The law's own cap on the input norm (the hold cap B_T of
+        :func:`navtool.core.control.hold_bound`); the input is saturated at
+        min(B, ``input_cap``).
     """
 
     table: Table
     transform: Similarity
     model: SingleIntegrator | DubinsCar
+    law_table: Table | None = None
+    law_scale: float = 1.0
+    input_cap: float = float("inf")
+
+    @property
+    def effective_bound(self) -> float:
+        """min(B, input_cap): where the applied input is saturated."""
+        return min(float(self.model.input_bound), float(self.input_cap))
+
+    def __post_init__(self) -> None:
+        lam = float(self.law_scale)
+        if not (np.isfinite(lam) and lam >= 1.0):
+            raise ValueError(f"law_scale must be a finite number >= 1, got {lam}")
+        if not float(self.input_cap) > 0:
+            raise ValueError("input_cap must be > 0")
+        law = self.law_table
+        if law is not None and (law.leg.model != self.table.leg.model
+                                or law.leg.dim != self.table.leg.dim):
+            raise ValueError("the law table must be of the leg's model and dimension")
+
+    @property
+    def law(self) -> Table:
+        """The table the law reads."""
+        return self.table if self.law_table is None else self.law_table
+
+    def law_canonical(self, q: np.ndarray) -> np.ndarray:
+        """Where the law reads its table: λy for canonical positions y (heading as is)."""
+        y = self.to_canonical(q)
+        d = self.table.leg.dim
+        y[:, :d] = y[:, :d] * float(self.law_scale)
+        return y
+
+    def law_success(self, q: np.ndarray) -> np.ndarray:
+        """g_δ(λy) at world states: the law's own success function (its cost is −log)."""
+        g, _ = self.law.evaluate(self.law_canonical(q))
+        return g
+
+    def law_field(self, y: np.ndarray) -> np.ndarray:
+        """The law's canonical control field λ c_δ(λy) at canonical states ``y``, ``(N, m)``."""
+        pts = np.atleast_2d(np.asarray(y, dtype=float)).copy()
+        d = self.table.leg.dim
+        lam = float(self.law_scale)
+        pts[:, :d] = pts[:, :d] * lam
+        _, c = self.law.evaluate(pts)
+        if self.table.leg.model == "dubins":
+            return c
+        return c * lam
 
     def to_canonical(self, q: np.ndarray) -> np.ndarray:
         """Canonical states of world states ``(N, n)``."""
@@ -268,13 +336,18 @@ class PlacedTable:
         return g
 
     def optimal_input(self, q: np.ndarray) -> np.ndarray:
-        """Unsaturated optimal input u* = Σ Σᵀ Gᵀ ∇log g at world states, ``(N, m)``."""
-        _, c = self.table.evaluate(self.to_canonical(q))
+        """Unsaturated law input u* = Σ Σᵀ Gᵀ ∇log g_law at world states, ``(N, m)``."""
+        c = self.law_field(self.to_canonical(q))
         sigma2 = self.model.sigma**2
         if self.table.leg.model == "dubins":
             return sigma2 * c
         return sigma2 * self.transform.gradient_to_world(c)
 
     def input(self, q: np.ndarray) -> np.ndarray:
-        """The applied input sat(u*) at world states."""
-        return self.model.saturate(self.optimal_input(q))
+        """The applied input sat(u*) at world states (saturated at :attr:`effective_bound`)."""
+        from dataclasses import replace
+
+        model = self.model
+        if self.effective_bound < model.input_bound:
+            model = replace(model, input_bound=self.effective_bound)
+        return model.saturate(self.optimal_input(q))

@@ -5,10 +5,11 @@ Per leg i the generated C evaluates, in single precision (d = q_pos − c_i):
 * the domain level F(q) = Σ_k |(Rᵢᵀ d)_k / a_ik|^p (superellipse, DESIGN.md §3), as
   ``level_matrix`` = Rᵢᵀ / a_ik row by row;
 * the goal test ‖q_pos − q_i‖² ≤ εᵢ² (closed ball);
-* the grid coordinates x_k = ((Rᵢᵀ d)_k / ℓᵢ − lower_k) / h_k, as ``grid_matrix`` =
-  Rᵢᵀ / (ℓᵢ h_k) and ``grid_offset`` = −lower_k / h_k; the car's heading axis uses
+* the grid coordinates x_k = (λ_k (Rᵢᵀ d)_k / ℓᵢ − lower_k) / h_k (λ the law's lookup
+  scale, 1 for the paper's law; core/control.py), as ``grid_matrix`` =
+  λ_k Rᵢᵀ / (ℓᵢ h_k) and ``grid_offset`` = −lower_k / h_k; the car's heading axis uses
   x_θ = (θ − angleᵢ − lower_θ) / h_θ, wrapped modulo the node count;
-* the input u* = σ² Rᵢ c / ℓᵢ (integrator) or ω* = σ² c (car), eq. (5), as ``gain``.
+* the input u* = σ² Rᵢ Λ c / ℓᵢ (integrator) or ω* = σ² c (car), eq. (5), as ``gain``.
 
 All of it is computed in float64 here and rounded once to float32 when printed. Tables
 are deduplicated by content hash, so legs that share a table share its C array.
@@ -16,7 +17,7 @@ are deduplicated by content hash, so legs that share a table share its C array.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -184,9 +185,9 @@ def _check_inputs(legs: list[PlacedTable], control_rate: float, quantize: str | 
         where = f"legs[{i}]"
         if placed.model != model:
             raise InputError("every leg must use the same vehicle model", field=where)
-        leg, grid = placed.table.leg, placed.table.grid
+        leg, grid = placed.law.leg, placed.law.grid
         if leg.model != want or leg.dim != model.spatial_dim:
-            raise InputError(f"table {placed.table.id!r} is for {leg.model} in {leg.dim}-D, "
+            raise InputError(f"table {placed.law.id!r} is for {leg.model} in {leg.dim}-D, "
                              f"the vehicle is {want} in {model.spatial_dim}-D", field=where)
         if placed.transform.dim != model.spatial_dim:
             raise InputError("the placement has the wrong dimension", field=where)
@@ -202,11 +203,12 @@ def _check_inputs(legs: list[PlacedTable], control_rate: float, quantize: str | 
             period = grid.count[2] * grid.spacing[2]
             if abs(period - 2 * np.pi) > 1e-9 * 2 * np.pi:
                 raise InputError(f"heading axis covers {period}, not 2π", field=where)
-        ctrl = np.asarray(placed.table.control)
+        ctrl = np.asarray(placed.law.control)
         if not np.all(np.isfinite(ctrl)):
-            raise InputError(f"table {placed.table.id!r} has non-finite control values",
+            raise InputError(f"table {placed.law.id!r} has non-finite control values",
                              field=where)
-        gain = model.sigma**2 / (1.0 if want == "dubins" else placed.transform.scale)
+        gain = model.sigma**2 * (1.0 if want == "dubins"
+                                 else placed.law_scale / placed.transform.scale)
         if np.max(np.abs(ctrl)) * gain * model.input_dim > 1e30:
             raise InputError("control values too large for single precision", field=where)
         if np.prod(grid.shape) * model.input_dim >= 2**31:
@@ -237,12 +239,17 @@ def build_layout(legs: list[PlacedTable], *, control_rate: float,
     """
     _check_inputs(legs, control_rate, quantize)
     model = legs[0].model
+    bound = float(legs[0].effective_bound)  # the law's hold cap may be below B
+    if any(float(p.effective_bound) != bound for p in legs):
+        raise InputError("every leg must share one input bound", field="legs")
+    if bound < model.input_bound:
+        model = replace(model, input_bound=bound)
     is_car = isinstance(model, DubinsCar)
     tables: list[TableLayout] = []
     index_by_key: dict[str, int] = {}
     out_legs = []
     for placed in legs:
-        table = placed.table
+        table = placed.law  # the table the law reads (the leg's own for the paper's law)
         sha = table.content_sha256()
         if sha not in index_by_key:
             index_by_key[sha] = len(tables)
@@ -250,7 +257,7 @@ def build_layout(legs: list[PlacedTable], *, control_rate: float,
         tf = placed.transform
         rot = tf.matrix
         ell = tf.scale
-        leg = table.leg
+        leg = placed.table.leg  # the domain and goal are the leg's
         grid = table.grid
         n = leg.dim
         semi = ell * np.asarray(leg.semi_axes, dtype=np.float64)
@@ -260,12 +267,13 @@ def build_layout(legs: list[PlacedTable], *, control_rate: float,
         goal_c, goal_r = placed.goal()
         lower = np.asarray(grid.lower[:n], dtype=np.float64)
         spacing = np.asarray(grid.spacing[:n], dtype=np.float64)
+        lam = np.full(n, float(placed.law_scale))  # the law reads its table at λy
         if is_car:
             gain = np.array([[model.sigma**2]])
             heading_shift = tf.angle + grid.lower[2]
             heading_scale = 1.0 / grid.spacing[2]
         else:
-            gain = model.sigma**2 * rot / ell
+            gain = model.sigma**2 * rot * lam[None, :] / ell
             heading_shift, heading_scale = 0.0, 0.0
         out_legs.append(LegLayout(
             placed=placed,
@@ -276,7 +284,7 @@ def build_layout(legs: list[PlacedTable], *, control_rate: float,
             half_power=half_power,
             goal_center=np.asarray(goal_c, dtype=np.float64),
             goal_radius=float(goal_r),
-            grid_matrix=rot.T / (ell * spacing[:, None]),
+            grid_matrix=rot.T * lam[:, None] / (ell * spacing[:, None]),
             grid_offset=-lower / spacing,
             heading_shift=float(heading_shift),
             heading_scale=float(heading_scale),

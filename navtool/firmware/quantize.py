@@ -84,7 +84,8 @@ def quantization_error(legs: list[PlacedTable], *, quantize: str = "u16",
             t = tl.table
             decoded[leg.table_index] = Table(t.leg, t.grid, t.g, tl.dequantized(), t.meta)
         placed = leg.placed
-        twin = PlacedTable(decoded[leg.table_index], placed.transform, placed.model)
+        twin = PlacedTable(placed.table, placed.transform, placed.model,
+                           decoded[leg.table_index], placed.law_scale)
         q = sample_states(placed, samples_per_leg, rng)
         u_float = placed.input(q)
         u_quant = twin.input(q)

@@ -114,6 +114,18 @@ class PlannerSpec:
     start_margin: float | None = None
 
 
+@dataclass(frozen=True)
+class LawChoice:
+    """The ``[law]`` table: the hold-aware law's margin and input cap (navtool.core.control).
+
+    ``None`` means "auto" (the documented default rule); ``margin = 0`` with
+    ``input_cap = inf`` is the paper's law.
+    """
+
+    margin: float | None = None
+    input_cap: float | None = None
+
+
 @dataclass(frozen=True, eq=False)
 class Mission:
     """A validated mission.
@@ -153,6 +165,8 @@ class Mission:
         Radii of the final goal set and of G_0.
     planner
         The OMPL planner choice.
+    law
+        The ``[law]`` choices (auto by default).
     """
 
     source: Path
@@ -173,6 +187,7 @@ class Mission:
     goal_radius: float
     start_radius: float
     planner: PlannerSpec = field(default_factory=PlannerSpec)
+    law: LawChoice = field(default_factory=LawChoice)
 
     @cached_property
     def map_geometry(self) -> shapely.MultiPolygon | None:
@@ -376,12 +391,13 @@ def _parse_obstacle(ck: _Checker, item: Any, key: str, dim: int) -> Obstacle:
     return PolygonObstacle(tuple(tuple(p) for p in pts.tolist()))
 
 
-_TOP = {"format", "name", "workspace", "vehicle", "mission", "planner"}
+_TOP = {"format", "name", "workspace", "vehicle", "mission", "planner", "law"}
 _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
               "map_origin", "map_cell_size"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
+_LAW = {"margin", "input_cap"}
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -523,12 +539,31 @@ def load_mission(path: str | Path) -> Mission:
                            ck.nonnegative(pl["start_margin"], "planner.start_margin")
                            if "start_margin" in pl else None)
 
+    # -- law --------------------------------------------------------------------------
+    law = LawChoice()
+    if "law" in doc:
+        lw = ck.table(doc, "law", _LAW, set())
+
+        def auto_or(key: str, none_ok: bool):
+            value = lw.get(key, "auto")
+            if value == "auto":
+                return None
+            if none_ok and value == "none":
+                return math.inf
+            if isinstance(value, str):
+                raise ck.fail(f"law.{key}", "expected 'auto'" + (", 'none'" if none_ok
+                              else "") + f" or a number, got {value[:40]!r}")
+            return ck.nonnegative(value, f"law.{key}") if key == "margin" \
+                else ck.positive(value, f"law.{key}")
+
+        law = LawChoice(auto_or("margin", False), auto_or("input_cap", True))
+
     mission = Mission(
         source=path, sha256=hashlib.sha256(raw).hexdigest(), name=name, dim=dim,
         bounds=bounds, boundary=boundary, clearance=clearance, obstacles=obstacles,
         map_path=map_path, occupancy=occupancy, unknown_is_occupied=unknown_occ,
         vehicle=vehicle, control_rate=rate, start=start, goal=goal,
-        goal_radius=goal_radius, start_radius=start_radius, planner=spec)
+        goal_radius=goal_radius, start_radius=start_radius, planner=spec, law=law)
     _check_reachable(ck, mission)
     return mission
 

@@ -1,8 +1,12 @@
-"""plan.json: the output of ``navtool plan`` (format ``navtool.plan/1``).
+"""plan.json: the output of ``navtool plan`` (format ``navtool.plan/2``).
 
 Written atomically; validated on read with messages naming the file and the field.
 See docs/plan-format.md for every key. The legs reference catalog tables by id and
-sha256, with the similarity transform that places each table on its leg.
+sha256, with the similarity transform that places each table on its leg, and the law
+that drives each leg: its margin δ_i, lookup scale λ_i and the spec (canonical leg,
+cells) and sha256 of its law table, which certify and export-firmware take from the
+table cache or solve again (navtool/io/table_cache.py). Format 2 added the law;
+format-1 plans are refused with a line that says to re-plan.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ __all__ = [
     "plan_sha256",
 ]
 
-PLAN_FORMAT = "navtool.plan/1"
+PLAN_FORMAT = "navtool.plan/2"
 
 
 def vehicle_to_json(model: SingleIntegrator | DubinsCar, control_rate: float) -> dict:
@@ -160,8 +164,11 @@ def read_plan(path: str | Path) -> dict:
     if not isinstance(data, dict):
         raise reader.fail("(top)", "expected a JSON object")
     fmt = data.get("format")
+    if fmt == "navtool.plan/1":
+        raise reader.fail("format", "a plan of format navtool.plan/1 (before the "
+                          "hold-aware law): re-plan it with this navtool")
     if fmt != PLAN_FORMAT:
-        raise reader.fail("format", f"expected {PLAN_FORMAT!r}, got {fmt!r}")
+        raise reader.fail("format", f"expected {PLAN_FORMAT!r}, got {str(fmt)[:40]!r}")
     vehicle = reader.get(data, "vehicle", "", dict)
     model, _ = vehicle_from_json(vehicle, reader)
     legs = reader.get(data, "legs", "", list)
@@ -189,7 +196,54 @@ def read_plan(path: str | Path) -> dict:
             raise reader.fail(f"{where}.table.sha256", "expected 64 hex digits")
         transform_from_json(reader.get(table, "transform", f"{where}.table", dict), d,
                             reader, f"{where}.table.transform")
+        _law_from_json(reader.get(leg, "law", where, dict), reader, f"{where}.law")
+    law = reader.get(data, "law", "", dict)
+    reader.number(law, "margin", "law")
+    cap = law.get("input_cap")
+    if cap is not None:
+        reader.number(law, "input_cap", "law", positive=True)
     return data
+
+
+def _law_from_json(law: dict, reader: _Reader, where: str) -> tuple[float, float, dict | None]:
+    """(margin, scale λ, table spec or None) of a leg's law, validated."""
+    margin = reader.number(law, "margin", where)
+    scale = reader.number(law, "scale", where, positive=True)
+    if margin < 0 or scale < 1.0:
+        raise reader.fail(where, "expected margin >= 0 and scale >= 1")
+    table = law.get("table")
+    if table is None:
+        if margin != 0.0 or scale != 1.0:
+            raise reader.fail(f"{where}.table", "missing: a margin needs its law table")
+        return margin, scale, None
+    if not isinstance(table, dict):
+        raise reader.fail(f"{where}.table", "expected an object or null")
+    reader.get(table, "leg", f"{where}.table", dict)
+    cells = reader.get(table, "cells", f"{where}.table", int)
+    heading = reader.get(table, "heading_cells", f"{where}.table", int)
+    if not 4 <= cells <= 4096 or not 0 <= heading <= 1024:
+        raise reader.fail(f"{where}.table.cells", "expected 4..4096 cells (heading 0..1024)")
+    sha = reader.get(table, "sha256", f"{where}.table", str)
+    if len(sha) != 64 or any(ch not in "0123456789abcdef" for ch in sha):
+        raise reader.fail(f"{where}.table.sha256", "expected 64 lowercase hex digits")
+    return margin, scale, table
+
+
+def _law_table(spec: dict, reader: _Reader, where: str):
+    """A leg's law table from the cache (or solved again), checked against its sha256."""
+    from navtool.core.tables import CanonicalLeg
+    from navtool.errors import TableError
+    from navtool.io.table_cache import solved_table
+
+    try:
+        leg = CanonicalLeg.from_json(spec["leg"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise reader.fail(f"{where}.leg", f"not a canonical leg ({str(exc)[:80]})") from None
+    try:
+        table, _ = solved_table(leg, spec["cells"], spec["heading_cells"], spec["sha256"])
+    except TableError as exc:
+        raise reader.fail(where, exc.detail) from None
+    return table
 
 
 def load_placed_legs(plan_path: str | Path, tables_dir: str | Path | None = None):
@@ -210,13 +264,19 @@ def load_placed_legs(plan_path: str | Path, tables_dir: str | Path | None = None
     model, rate = vehicle_from_json(plan["vehicle"], reader)
     catalog = Catalog.open(tables_dir)
     d = model.spatial_dim
+    cap = plan["law"].get("input_cap")
+    cap = float("inf") if cap is None else float(cap)
     placed = []
     for i, leg in enumerate(plan["legs"]):
         where = f"legs[{i}]"
         table = catalog.load(leg["table"]["id"], leg["table"]["sha256"])
         transform = transform_from_json(leg["table"]["transform"], d, reader,
                                         f"{where}.table.transform")
-        pt = PlacedTable(table, transform, model)
+        margin, scale, spec = _law_from_json(leg["law"], reader, f"{where}.law")
+        law_table = None
+        if spec is not None:
+            law_table = _law_table(spec, reader, f"{where}.law.table")
+        pt = PlacedTable(table, transform, model, law_table, scale, cap)
         dom = pt.domain()
         want = leg["domain"]
         if not (np.allclose(dom.center, want["center"], rtol=1e-9, atol=1e-9)

@@ -1,0 +1,214 @@
+r"""The feedback law: the paper's optimal law, read in a margin-shrunk copy of each domain.
+
+The paper's law u* = ΣΣᵀGᵀ∇log g (eq. 5) keeps the process in D_i with probability one
+in continuous time: next to ∂D its drift σ²∇log g ≈ σ²/d (g vanishes linearly at the
+wall) beats the noise. A real controller holds its input for one control period T
+(zero-order hold) and bounds it by B; near the wall the held drift is then too late or
+too weak, and paths step out of D_i. Measured on the shipped missions (docs/law.md):
+0.3–1 % of paths lost per leg at σ√T = 3.5 mm, 6 % on the paper's §V.A particle.
+
+The hold-aware law keeps the paper's construction but applies it to the domain shrunk
+by a margin δ: D_i^δ has the centre, rotation, exponent and goal of D_i and semi-axes
+ℓa_k − δ, and the law is the optimal law of D_i^δ,
+
+.. math:: u = \mathrm{sat}_B\big(\sigma^2 \nabla \log g_\delta\big), \qquad
+          g_\delta = P[\text{reach } G_i \text{ before leaving } D_i^\delta],
+
+while failure is still leaving the planned, obstacle-free D_i. In continuous time the
+law never lets the process reach ∂D_i^δ; a path must overshoot by δ within about one
+hold period (against the held inward drift) or push through the margin against the
+saturated input to fail. Two scales set δ:
+
+* the hold: the noise moves a path by σ√T in one period; a driftless Brownian path
+  exceeds k σ√T within T with probability 2Φ̄(k) — 4.6 % for k = 2, but the held
+  inward drift and the rarity of visits to the wall layer (probability ≈ δ/D for a
+  path started D away, the Bessel picture) make the per-leg loss far smaller
+  (measured: particle_1d 5.8 % → 0.01 % at δ = 2σ√T);
+* the bound: inside the margin the law pushes inward at its bound B, and a Brownian
+  path with drift −B crosses a layer of width w with probability e^{−2Bw/σ²}
+  (scale function), so two saturation lengths σ²/B cost a factor e^{−4}.
+
+The law also caps its input at B_T = 2σ/√T (:func:`hold_bound`): with the input held
+for T, a drift that moves the robot by more than 2σ√T per period outruns the noise of
+that period by two standard deviations and buys no safety the margin does not, but
+it costs ½(u/σ)²T per period; next to ∂D^δ the optimal drift σ²/d would move a path
+across a narrow domain in one period (measured on the §V.A particle: the cap cut the
+mean cost from 7.3 to 1.9 at a success of 0.9996). The effective bound is
+B_eff = min(B, B_T).
+
+Hence the default (:func:`default_margin`), for the single integrator
+
+.. math:: \delta = 2\,\sigma\sqrt{T} + 2\,\sigma^2/B_{\mathrm{eff}},
+
+capped by what the leg admits (:func:`max_margin`); δ = 0 with no cap is the paper's
+law. The car (heading noise only) takes no default margin here (0): its hold and bound
+act on the heading, see docs/car.md.
+
+Placement: the law's table solves the canonical leg of D_i^δ at scale
+ℓ_δ = ℓ(1 − δ/ℓ) (:func:`margin_leg`), so in the canonical frame of D_i the law reads
+it at λy with λ = ℓ/ℓ_δ (:class:`~navtool.core.tables.PlacedTable`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from navtool.core.models import DubinsCar, SingleIntegrator, car_kappa
+from navtool.core.tables import CanonicalLeg
+
+__all__ = ["LawSpec", "default_margin", "hold_bound", "effective_bound", "margin_leg",
+           "max_margin", "law_cells"]
+
+#: The law's margin may take at most this share of the smallest world semi-axis.
+MAX_MARGIN_SHARE = 0.5
+#: ... and at most this share of the gap between the goal ball and the wall ahead of it.
+MAX_GOAL_GAP_SHARE = 0.8
+#: Grid cells a law table may use (along the leg axis), coarse to fine.
+LAW_CELLS = (64, 96, 128, 192, 256, 384, 512)
+
+
+@dataclass(frozen=True)
+class LawSpec:
+    """The law of a plan: the margin δ and the input cap (world units), and their rule.
+
+    Parameters
+    ----------
+    margin
+        δ ≥ 0 requested for every leg (a leg takes at most :func:`max_margin`).
+    input_cap
+        B_T, the hold cap on the input norm (``inf``: none).
+    rule
+        How δ was chosen (e.g. ``"2 sigma sqrt(T) + 2 sigma^2/B_eff"``, ``"mission"``).
+    """
+
+    margin: float
+    input_cap: float
+    rule: str
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.margin) and self.margin >= 0.0):
+            raise ValueError(f"the law's margin must be a finite number >= 0, got "
+                             f"{self.margin}")
+        if not self.input_cap > 0:
+            raise ValueError("the law's input cap must be > 0")
+
+    @property
+    def is_paper_law(self) -> bool:
+        """δ = 0 and no cap: the paper's law."""
+        return self.margin == 0.0 and not math.isfinite(self.input_cap)
+
+    def to_json(self) -> dict:
+        """JSON-ready form."""
+        return {"kind": "optimal law of the margin-shrunk domain, input capped",
+                "margin": self.margin,
+                "input_cap": self.input_cap if math.isfinite(self.input_cap) else None,
+                "rule": self.rule}
+
+
+def hold_bound(model: SingleIntegrator | DubinsCar, control_rate: float) -> float:
+    r"""The hold cap B_T = 2σ/√T of the integrator's input (``inf`` for the car).
+
+    .. math:: B_T = 2\sigma\sqrt{f}
+    """
+    if isinstance(model, DubinsCar):
+        return math.inf
+    return 2.0 * model.sigma * math.sqrt(control_rate)
+
+
+def effective_bound(model: SingleIntegrator | DubinsCar, control_rate: float,
+                    capped: bool = True) -> float:
+    """B_eff = min(B, B_T) (B alone when ``capped`` is False)."""
+    if not capped:
+        return float(model.input_bound)
+    return min(float(model.input_bound), hold_bound(model, control_rate))
+
+
+def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
+                   input_cap: float | None = None) -> float:
+    r"""δ = 2σ√T + 2σ²/B_eff for the integrator (module notes); 0 for the car.
+
+    .. math:: \delta = 2\sigma\sqrt{1/f} + 2\sigma^2/\min(B, B_T)
+
+    with f the control rate and B_T the input cap (default :func:`hold_bound`); the
+    second term vanishes when both are infinite.
+    """
+    if not (math.isfinite(control_rate) and control_rate > 0):
+        raise ValueError("control_rate must be a finite number > 0")
+    if isinstance(model, DubinsCar):
+        return 0.0
+    cap = hold_bound(model, control_rate) if input_cap is None else float(input_cap)
+    bound = min(float(model.input_bound), cap)
+    hold = 2.0 * model.sigma * math.sqrt(1.0 / control_rate)
+    return hold + (2.0 * model.sigma**2 / bound if math.isfinite(bound) else 0.0)
+
+
+def law_cells(leg: CanonicalLeg, scale: float, sigma: float, bound: float) -> int:
+    r"""Grid cells of a leg's law table: the wall layer resolved on the input's scale.
+
+    The control field next to ∂D^δ must reach the bound before the wall, which the
+    table's capped, extended field does when the world spacing h = 2ℓ_δ/cells is at
+    most 4σ²/B_eff (navtool/core/pde_integrator.py, ``CONTROL_CAP_CELLS``); measured
+    on two_disks leg 8 (ℓ = 2.2 m, 4σ²/B = 1 cm): success 0.966, 0.987, 0.998, 1.000
+    at 64, 128, 256, 512 cells. The smallest of :data:`LAW_CELLS` with h ≤ 4σ²/B_eff
+    (1-D: 256; 3-D: at most 64); ``bound`` is B_eff (``inf``: the coarsest).
+    """
+    if leg.dim == 1:
+        return 256
+    target = 4.0 * sigma**2 / bound if math.isfinite(bound) else math.inf
+    need = 2.0 * scale / max(target, 1e-300)
+    top = 64 if leg.dim == 3 else LAW_CELLS[-1]
+    for c in LAW_CELLS:
+        if c >= need or c >= top:
+            return c
+    return top
+
+
+def max_margin(leg: CanonicalLeg, scale: float) -> float:
+    """The largest margin a leg's law may take (world units).
+
+    At most :data:`MAX_MARGIN_SHARE` of the smallest semi-axis, and the goal ball must
+    stay inside D^δ with room to spare: δ/ℓ ≤ :data:`MAX_GOAL_GAP_SHARE` · (1 − g₀ − ε)
+    along the leg's axis.
+    """
+    a_min = min(leg.semi_axes)
+    along = 1.0 - (abs(leg.goal_center[0]) + leg.goal_radius)
+    return scale * max(0.0, min(MAX_MARGIN_SHARE * a_min, MAX_GOAL_GAP_SHARE * along))
+
+
+def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None
+               ) -> tuple[CanonicalLeg, float]:
+    r"""The canonical leg of D^δ and the lookup scale λ.
+
+    With δ' = δ/ℓ, D^δ has semi-axes a_k − δ' in D's canonical frame; in its own
+    canonical frame (first semi-axis 1) it is
+
+    .. math:: a'_k = \frac{a_k - \delta'}{1 - \delta'}, \quad
+              g'_0 = \frac{g_0}{1 - \delta'}, \quad \varepsilon' = \frac{\varepsilon}{1-\delta'},
+
+    placed at scale ℓ_δ = ℓ(1 − δ'), so λ = 1/(1 − δ'). The car's leg gets its own
+    κ = v/(σ²ℓ_δ) when ``model`` is given.
+
+    Raises
+    ------
+    ValueError
+        δ is negative or larger than :func:`max_margin`.
+    """
+    if margin < 0 or not math.isfinite(margin):
+        raise ValueError(f"margin must be a finite number >= 0, got {margin}")
+    if margin == 0.0:
+        return leg, 1.0
+    if margin > max_margin(leg, scale) * (1 + 1e-12):
+        raise ValueError(f"margin {margin:.4g} exceeds what the leg admits "
+                         f"({max_margin(leg, scale):.4g})")
+    dp = margin / scale
+    shrink = 1.0 - dp
+    semi = tuple(1.0 if k == 0 else (a - dp) / shrink for k, a in enumerate(leg.semi_axes))
+    new = replace(leg, semi_axes=semi,
+                  goal_center=tuple(c / shrink for c in leg.goal_center),
+                  goal_radius=leg.goal_radius / shrink)
+    if leg.model == "dubins":
+        if model is None:
+            raise ValueError("a car leg needs the model for its κ")
+        new = replace(new, kappa=car_kappa(model.speed, model.sigma, scale * shrink))
+    return new, 1.0 / shrink
