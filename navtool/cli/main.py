@@ -1,4 +1,4 @@
-"""The ``navtool`` command group: ``plan``, ``certify``, ``export-firmware``, ``tables``.
+"""The ``navtool`` command group: plan, certify, export-firmware, export-nav2, tables.
 
 Heavy modules are imported inside the commands, so ``navtool --help`` is instant.
 Every :class:`navtool.errors.NavtoolError` becomes a one-line message and exit code 1;
@@ -35,12 +35,14 @@ class _LazyGroup(_Group):
         "plan": ("navtool.cli.plan", "plan"),
         "certify": ("navtool.cli.certify", "certify"),
         "export-firmware": ("navtool.cli.export_firmware", "export_firmware"),
+        "export-nav2": ("navtool.cli.export_nav2", "export_nav2"),
         "tables": ("navtool.cli.tables", "tables"),
     }
     _help = {
         "plan": "Plan a mission: OMPL waypoints, maximal domains, tables → plan.json.",
         "certify": "Certify a plan by closed-loop Monte Carlo with exact bounds.",
         "export-firmware": "Write the controller of a plan as C99 for a small processor.",
+        "export-nav2": "Write a plan's waypoints, path and keepout mask for Nav2 (ROS 2).",
         "tables": "Build, list, show and evaluate success-function tables.",
     }
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from navtool.io.atomic import atomic_write
 
-__all__ = ["draw_table", "draw_plan", "draw_certificate"]
+__all__ = ["draw_table", "draw_plan", "draw_certificate", "draw_keepout"]
 
 
 def _figure(*args, **kwargs):
@@ -200,5 +200,51 @@ def draw_certificate(plan: dict, cert: dict, path: str | Path, free_geometry=Non
         a2.set_title("input histories (paper Fig. 3)")
     else:
         a2.axis("off")
+    _save(fig, path)
+    plt.close(fig)
+
+
+def draw_keepout(plan: dict, mask, path: str | Path, occupancy=None,
+                 title: str | None = None) -> None:
+    """A Nav2 keepout mask over its map: map cells in grey, lethal mask cells in red.
+
+    Parameters
+    ----------
+    plan
+        The plan (its waypoints and domains are drawn on top).
+    mask
+        The mask as an :class:`~navtool.io.maps.OccupancyGrid` (100 lethal, 0 free).
+    path
+        Image file to write.
+    occupancy
+        The mission's map (an OccupancyGrid on the same grid), or ``None``.
+    """
+    from matplotlib.colors import ListedColormap
+
+    from navtool.core.superellipse import Superellipse
+
+    plt, (fig, ax) = _figure(figsize=(7, 6.5))
+    ox, oy = mask.origin[0], mask.origin[1]
+    extent = (ox, ox + mask.cols * mask.resolution, oy, oy + mask.rows * mask.resolution)
+    if occupancy is not None:
+        shade = np.select([occupancy.data == 0, occupancy.data == 100], [1.0, 0.0], 0.75)
+        ax.imshow(shade, origin="lower", extent=extent, cmap="gray", vmin=0, vmax=1,
+                  interpolation="nearest", zorder=0)
+    lethal = np.where(mask.data == 100, 1.0, np.nan)
+    ax.imshow(lethal, origin="lower", extent=extent, cmap=ListedColormap(["tab:red"]),
+              alpha=0.35, interpolation="nearest", zorder=1)
+    for leg in plan["legs"]:
+        dom = leg["domain"]
+        se = Superellipse.make(dom["center"], dom["semi_axes"], dom["exponent"],
+                               angle=dom.get("angle", 0.0))
+        b = se.boundary(300)
+        ax.plot(*np.vstack([b, b[:1]]).T, "-", color="darkred", lw=0.8, zorder=2)
+    w = np.asarray(plan["waypoints"], dtype=float)
+    ax.plot(w[:, 0], w[:, 1], "k.-", ms=6, lw=1, zorder=3, label="waypoints")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(title or "keepout mask (red: lethal) over the map")
     _save(fig, path)
     plt.close(fig)

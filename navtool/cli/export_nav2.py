@@ -1,0 +1,49 @@
+"""``navtool export-nav2 PLAN -o DIR``: waypoints, path and keepout mask for Nav2 (ROS 2).
+
+Writes the files of :mod:`navtool.io.nav2_export` into DIR, whole or not at all. The
+mask lies on the grid of the mission's map; the mission is the file the plan names
+(checked by its sha256), or ``--mission FILE`` when it has moved.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+__all__ = ["export_nav2"]
+
+
+@click.command("export-nav2")
+@click.argument("plan", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path),
+              help="Folder for the Nav2 files (created).")
+@click.option("--mission", "mission_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="The plan's mission file (default: the one the plan names).")
+@click.option("--resolution", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Mask cell side [m] for a mission without a map (default 0.05).")
+@click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
+def export_nav2(plan: Path, output: Path, mission_file: Path | None,
+                resolution: float | None, as_json: bool) -> None:
+    """Write PLAN's waypoints, path and keepout mask as Nav2 files."""
+    from navtool.cli.common import console, print_json, quiet
+    from navtool.io.nav2_export import find_mission, nav2_files
+    from navtool.io.output_dir import write_directory_atomically
+    from navtool.io.plan_file import read_plan
+
+    plan_dict = read_plan(plan)
+    mission = find_mission(plan_dict, plan, mission_file)
+    files, grid, lethal = nav2_files(plan_dict, mission, resolution)
+    write_directory_atomically(files, output)
+    summary = {"output": str(output), "files": list(files), "waypoints":
+               len(plan_dict["waypoints"]) - 1, "mask": {
+                   "cols": grid.cols, "rows": grid.rows, "resolution": grid.resolution,
+                   "origin": list(grid.origin), "free_cells": int((~lethal).sum()),
+                   "map": mission.occupancy is not None}}
+    if as_json:
+        print_json(summary)
+    elif not quiet():
+        m = summary["mask"]
+        console().print(f"wrote {len(files)} files to {output}: {summary['waypoints']} "
+                        f"waypoints, keepout mask {m['cols']}×{m['rows']} at "
+                        f"{m['resolution']:g} m ({m['free_cells']:,} free cells)")
