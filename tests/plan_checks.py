@@ -185,6 +185,9 @@ class _Obstacles2D:
                 raise ValueError(f"unexpected 2-D obstacle {o.kind!r}")
         if mission.occupancy is not None:
             polys.extend(_cell_runs(mission.occupancy, mission.unknown_is_occupied))
+        if getattr(mission, "vector_map", None) is not None:  # GeoJSON polygons
+            blocked = mission.vector_map.obstacle_geometry(mission.boundary)
+            polys.extend(shapely.get_parts(blocked).tolist())
         verts = [np.asarray(shapely.get_coordinates(p)) for p in polys]
         return cls(
             clearance=float(mission.clearance),

@@ -1,4 +1,6 @@
-r"""Occupancy-grid maps: Nav2/ROS map_server YAML + PGM and MovingAI ``.map``/``.scen``.
+r"""Occupancy-grid maps: Nav2/ROS map_server YAML + image and MovingAI ``.map``/``.scen``.
+
+Images other than PGM (PNG, BMP, …) are read by :mod:`navtool.io.map_image`.
 
 Readers are pure (they read, validate and return arrays; nothing is written, nothing is
 unpickled) and every bad input raises :class:`navtool.errors.InputError` (or its
@@ -305,7 +307,7 @@ def _classify_nav2(img: np.ndarray, maxval: int, mode: str, negate: bool,
 
 def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
                   ) -> OccupancyGrid:
-    """Read a Nav2 / ROS map_server map (YAML metadata + PGM image).
+    """Read a Nav2 / ROS map_server map (YAML metadata + PGM, PNG, BMP, … image).
 
     Parameters
     ----------
@@ -388,11 +390,17 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
     if not image_path.is_file():
         raise InputError(f"image file {image_path} does not exist", file=str(path),
                          field="image")
-    if image_path.suffix.lower() not in (".pgm", ".pnm"):
-        raise InputError(f"only PGM images are supported, got {image_path.name}",
-                         file=str(path), field="image")
-    img, maxval = read_pgm(image_path)
-    cells = _classify_nav2(img, maxval, mode, bool(negate), occ_t, free_t)
+    if image_path.suffix.lower() in (".pgm", ".pnm"):
+        img, maxval = read_pgm(image_path)
+        cells = _classify_nav2(img, maxval, mode, bool(negate), occ_t, free_t)
+    else:  # PNG, BMP, … through Pillow, alpha as Nav2 (navtool.io.map_image)
+        from navtool.io.map_image import classify_map_image
+
+        try:
+            cells = classify_map_image(image_path, mode, bool(negate), occ_t, free_t)
+        except InputError as exc:
+            raise InputError(f"{image_path.name}: {exc.detail}", file=str(path),
+                             field="image") from exc
     return OccupancyGrid(data=np.ascontiguousarray(cells[::-1]), resolution=resolution,
                          origin=(org_vals[0], org_vals[1], org_vals[2]), source=path)
 

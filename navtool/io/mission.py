@@ -29,6 +29,7 @@ import shapely
 
 from navtool.core.models import DubinsCar, SingleIntegrator
 from navtool.errors import FormatError, InputError
+from navtool.io.geojson_map import GeoJSONMap
 from navtool.io.maps import OccupancyGrid, load_map, occupancy_to_geometry
 
 __all__ = [
@@ -153,6 +154,9 @@ class Mission:
         Radii of the final goal set and of G_0.
     planner
         The OMPL planner choice.
+    vector_map
+        The GeoJSON map (``workspace.geojson``, :mod:`navtool.io.geojson_map`) or
+        ``None``; its file is also ``map_path``.
     """
 
     source: Path
@@ -173,10 +177,13 @@ class Mission:
     goal_radius: float
     start_radius: float
     planner: PlannerSpec = field(default_factory=PlannerSpec)
+    vector_map: GeoJSONMap | None = None
 
     @cached_property
     def map_geometry(self) -> shapely.MultiPolygon | None:
-        """Blocked map cells as world geometry (``None`` without a map)."""
+        """Blocked map cells (or GeoJSON obstacles) as world geometry, else ``None``."""
+        if self.vector_map is not None:
+            return self.vector_map.obstacle_geometry(self.boundary)
         if self.occupancy is None:
             return None
         return occupancy_to_geometry(self.occupancy,
@@ -378,7 +385,7 @@ def _parse_obstacle(ck: _Checker, item: Any, key: str, dim: int) -> Obstacle:
 
 _TOP = {"format", "name", "workspace", "vehicle", "mission", "planner"}
 _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
-              "map_origin", "map_cell_size"}
+              "map_origin", "map_cell_size", "geojson", "geojson_origin", "geojson_role"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
@@ -452,19 +459,34 @@ def load_mission(path: str | Path) -> Mission:
         for k in ("map_origin", "map_cell_size", "unknown_is_occupied"):
             if k in ws:
                 raise ck.fail(f"workspace.{k}", "only allowed together with workspace.map")
+    vector_map = None
+    if "geojson" in ws:  # polygons in lon/lat or metres (navtool.io.geojson_map)
+        from navtool.io.geojson_map import geojson_from_mission
+
+        if "map" in ws:
+            raise ck.fail("workspace.geojson", "give workspace.map or workspace.geojson, "
+                          "not both")
+        vector_map = geojson_from_mission(ck, ws, path)
+        map_path = vector_map.source
+    else:
+        for k in ("geojson_origin", "geojson_role"):
+            if k in ws:
+                raise ck.fail(f"workspace.{k}", "only allowed together with "
+                              "workspace.geojson")
     unknown_occ = ck.boolean(ws.get("unknown_is_occupied", True),
                              "workspace.unknown_is_occupied")
     if "bounds" in ws:
         dim, bounds, boundary = _parse_bounds(ck, ws["bounds"], "workspace.bounds")
-        if occupancy is not None and dim != 2:
+        if (occupancy is not None or vector_map is not None) and dim != 2:
             raise ck.fail("workspace.bounds", "a map needs a 2-D workspace")
-    elif occupancy is not None:
+    elif occupancy is not None or vector_map is not None:
         dim = 2
-        boundary = occupancy.extent()
+        boundary = occupancy.extent() if occupancy is not None else vector_map.extent()
         b = boundary.bounds
         bounds = np.array([b[:2], b[2:]], dtype=float)
     else:
-        raise ck.fail("workspace.bounds", "missing required key (or give workspace.map)")
+        raise ck.fail("workspace.bounds", "missing required key (or give workspace.map or "
+                      "workspace.geojson)")
     clearance = ck.nonnegative(ws.get("clearance", 0.0), "workspace.clearance")
     obs_raw = ws.get("obstacles", [])
     if not isinstance(obs_raw, list):
@@ -528,7 +550,8 @@ def load_mission(path: str | Path) -> Mission:
         bounds=bounds, boundary=boundary, clearance=clearance, obstacles=obstacles,
         map_path=map_path, occupancy=occupancy, unknown_is_occupied=unknown_occ,
         vehicle=vehicle, control_rate=rate, start=start, goal=goal,
-        goal_radius=goal_radius, start_radius=start_radius, planner=spec)
+        goal_radius=goal_radius, start_radius=start_radius, planner=spec,
+        vector_map=vector_map)
     _check_reachable(ck, mission)
     return mission
 

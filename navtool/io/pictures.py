@@ -241,6 +241,14 @@ def draw_keepout(plan: dict, mask, path: str | Path, occupancy=None,
         ax.plot(*np.vstack([b, b[:1]]).T, "-", color="darkred", lw=0.8, zorder=2)
     w = np.asarray(plan["waypoints"], dtype=float)
     ax.plot(w[:, 0], w[:, 1], "k.-", ms=6, lw=1, zorder=3, label="waypoints")
+    if occupancy is not None and np.any(occupancy.data != -1):
+        # zoom on the mapped (not unknown) part of the map
+        rows, cols = np.nonzero(occupancy.data != -1)
+        pad = 0.05 * max(np.ptp(rows), np.ptp(cols)) + 2
+        lo = occupancy.to_world(np.array([[cols.min() - pad, rows.min() - pad]]))[0]
+        hi = occupancy.to_world(np.array([[cols.max() + 1 + pad, rows.max() + 1 + pad]]))[0]
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
