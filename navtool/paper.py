@@ -327,7 +327,7 @@ def optimality_gap(mission_path: str | Path, *, n_paths: int = 1024, seed: int =
     approximation of the continuous-time law of eq. (5).
 
     The waypoint law is the plan's: leg i's table from the mission start through every
-    G_i. Its per-leg oracle (the unbounded-law identity, DESIGN.md §2) is
+    G_i. Its per-leg oracle (the unbounded-law identity, docs/design.md §2) is
     E[cost_i − (−log g_i(q(t_{i−1})))] = 0, with q(t_{i−1}) the arrival on ∂G_{i−1}.
 
     The global law: D = the disk circumscribing the workspace's bounding box (centre

@@ -1,13 +1,13 @@
 """The ``plan`` pipeline: mission → OMPL path → waypoints and maximal domains → tables.
 
 Application layer (no terminal, no click): used by ``navtool plan``, the tests and the
-benchmarks. Data flow (DESIGN.md §5): io.mission → io.ompl_planner → core.domains →
+benchmarks. Data flow (docs/design.md §5): io.mission → io.ompl_planner → core.domains →
 core.catalog/tables → the plan dict written by io.plan_file.
 
 Objective of "maximal" (docs/plan-format.md): for every leg and every catalog shape the
 largest scale at which the placed shape fits the free space with both goal sets inside
 (paper eq. 13); among the shapes, the one whose expected optimal control cost
-−log g at the leg's start waypoint is least — the cost the robot pays (DESIGN.md §2:
+−log g at the leg's start waypoint is least — the cost the robot pays (docs/design.md §2:
 the expected cost of the unbounded optimal law from q₀ is −log g(q₀)). For the car the
 cost is read from the table of the shape whose κ is nearest the one the leg would have.
 """

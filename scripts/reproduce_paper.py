@@ -81,7 +81,7 @@ DIFFERENCES = """## Where navtool differs from the paper and why
   discrete-time law still loses a small fraction of paths at ∂D (the drift σ²/d that
   keeps the continuous process inside cannot act between steps); these losses are
   reported, and costs are given over the successful paths and over all paths.
-* **The car uses a κ family of tables** (κ = v/(σ²ℓ), DESIGN.md §3): scaling a car
+* **The car uses a κ family of tables** (κ = v/(σ²ℓ), docs/design.md §3): scaling a car
   table changes the ratio of drift to diffusion, so a table solved once cannot be
   scaled freely as the paper's §V.C suggests; the plan takes the nearest κ and the
   Monte Carlo of the §V.C table measures the result. The car runs with bounded turn rate and a
@@ -91,7 +91,7 @@ DIFFERENCES = """## Where navtool differs from the paper and why
   the bounded law, so the product over legs is near one half (see the table; the
   paper reports no success rate for §V.C). Two likely causes, not separated here:
   the nearest-κ tables are off by up to a factor of two (κ_table/κ_leg), and the car
-  tables are solved by a first-order upwind scheme on a 128-cell grid (NOTES.md:
+  tables are solved by a first-order upwind scheme on a 128-cell grid (docs/design.md §4:
   that scheme overstates g on coarse grids). Raising ω_max beyond 1 rad/s changes
   nothing, since the law rarely reaches the bound.
 * **Bounded inputs.** The mission files bound the inputs (a norm bound on u for the

@@ -36,3 +36,18 @@ def annulus_table(cells: int = 64, eps: float = 0.1) -> Table:
 @pytest.fixture
 def exact_annulus() -> Table:
     return annulus_table()
+
+
+@pytest.fixture(scope="session")
+def generated_maps(tmp_path_factory) -> dict[str, Path]:
+    """Maps the project makes itself (navtool.io.map_factory), written once per session.
+
+    ``office`` (the shipped drawing, rewritten), ``cluttered`` (seed 7, 15 m at 5 cm),
+    ``movingai`` and ``movingai_scen`` (seed 7, 48 x 40 cells).
+    """
+    from navtool.io.map_factory import cluttered_map, movingai_map, office_map
+
+    folder = tmp_path_factory.mktemp("generated_maps")
+    ai_map, ai_scen = movingai_map(7, folder=folder)
+    return {"office": office_map(folder), "cluttered": cluttered_map(7, folder=folder),
+            "movingai": ai_map, "movingai_scen": ai_scen}

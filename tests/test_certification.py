@@ -124,7 +124,7 @@ def test_boundary_candidates_lie_on_the_goal_sphere():
 
 
 def test_with_the_project_closed_loop_solver(mission):
-    closed_loop = pytest.importorskip("navtool.core.closed_loop")
+    from navtool.core import closed_loop
     legs, table, (h1, h2w, _) = mission
     cert = certify(legs[:1], [X0], control_rate=RATE, paths=256, seed=1, confidence=0.95,
                    closed_loop_grid=lambda p: closed_loop.closed_loop_table(p, cells=200))
@@ -160,9 +160,9 @@ def test_car_mission_structure():
 
 
 def test_grid_closed_loop_agrees_with_monte_carlo_2d():
-    closed_loop = pytest.importorskip("navtool.core.closed_loop")
     from test_simulate import annulus_table
 
+    from navtool.core import closed_loop
     from navtool.core.models import SingleIntegrator
     from navtool.core.transforms import Similarity
 

@@ -761,20 +761,12 @@ def test_closed_loop_success_statistics_agree(built):
     discordant = int(np.sum(out_c != out_p))
     assert discordant <= n_paths // 50, discordant
 
-    try:
-        from navtool.core.simulate import simulate
-    except ImportError:
-        return
-    import inspect
+    from navtool.core.simulate import BOUNDARY_MODES, simulate
 
-    params = inspect.signature(simulate).parameters
     # the naive discretely monitored estimator, as in the loop above (no exit correction)
-    naive = ({"boundary": "none"} if "boundary" in params else
-             {"correct_bias": False} if "correct_bias" in params else None)
-    if naive is None:
-        pytest.skip("navtool.core.simulate has no switch for the uncorrected estimator")
+    assert "none" in BOUNDARY_MODES
     res = simulate(legs, starts, control_rate=rate, dt=dt, seed=99, time_cap=max_steps * dt,
-                   **naive)
+                   boundary="none")
     k_s = int(np.sum(res.success()))
     lo_s, hi_s = clopper_pearson(k_s, n_paths, 0.999)
     lo_c9, hi_c9 = clopper_pearson(k_c, n_paths, 0.999)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from conftest import MAPS
 
 from navtool.errors import FormatError, InputError
 from navtool.io.maps import (
@@ -24,13 +25,15 @@ from navtool.io.maps import (
     read_pgm,
 )
 
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 TB3 = MAPS / "turtlebot3_world" / "map.yaml"
 DEPOT = MAPS / "nav2_depot" / "depot.yaml"
 ARENA = MAPS / "movingai_arena" / "arena.map"
 ARENA_SCEN = MAPS / "movingai_arena" / "arena.map.scen"
 
-pytestmark = pytest.mark.skipif(not MAPS.is_dir(), reason="shared maps not available")
+# the maps in ../shared/maps beside the clone; every reader is also tested on maps the
+# project generates (the ``generated_maps`` fixture), so a clone without them tests all
+needs_maps = pytest.mark.skipif(not MAPS.is_dir(),
+                                reason="../shared/maps not present beside the clone")
 
 
 def raw_p5(path: Path) -> np.ndarray:
@@ -52,16 +55,21 @@ def rule(value: int, occ_t: float, free_t: float) -> int:
 
 
 @pytest.mark.parametrize("yaml_path, image, occ_t, free_t, origin", [
-    (TB3, "map.pgm", 0.65, 0.196, (-10.0, -10.0)),
-    (DEPOT, "depot.pgm", 0.65, 0.25, (0.0, 0.0)),
+    pytest.param(TB3, "map.pgm", 0.65, 0.196, (-10.0, -10.0), marks=needs_maps),
+    pytest.param(DEPOT, "depot.pgm", 0.65, 0.25, (0.0, 0.0), marks=needs_maps),
+    ("office", "office.pgm", 0.65, 0.196, (0.0, 0.0)),
+    ("cluttered", "cluttered-7.pgm", 0.65, 0.196, (0.0, 0.0)),
 ])
-def test_nav2_classification_matches_rule(yaml_path, image, occ_t, free_t, origin):
+def test_nav2_classification_matches_rule(yaml_path, image, occ_t, free_t, origin,
+                                          generated_maps):
+    yaml_path = generated_maps.get(yaml_path, yaml_path)
     grid = load_nav2_map(yaml_path)
     img = raw_p5(yaml_path.parent / image)
     h, w = img.shape
     assert grid.data.shape == (h, w)
     assert grid.resolution == 0.05
     assert grid.origin[:2] == origin
+    assert len(np.unique(grid.data)) >= 2
     expected = np.vectorize(lambda v: rule(int(v), occ_t, free_t))(img)[::-1]
     np.testing.assert_array_equal(grid.data, expected)
     # cell counts straight from the pixel values
@@ -75,6 +83,7 @@ def test_nav2_classification_matches_rule(yaml_path, image, occ_t, free_t, origi
         assert grid.data[h - 1 - y, x] == rule(int(img[y, x]), occ_t, free_t)
 
 
+@needs_maps
 def test_turtlebot_counts():
     grid = load_nav2_map(TB3)
     img = raw_p5(TB3.parent / "map.pgm")
@@ -84,6 +93,7 @@ def test_turtlebot_counts():
     assert int(np.sum(grid.data == UNKNOWN)) == int(np.sum(img == 205))
 
 
+@needs_maps
 def test_depot_205_is_free():
     grid = load_nav2_map(DEPOT)
     img = raw_p5(DEPOT.parent / "depot.pgm")
@@ -92,9 +102,10 @@ def test_depot_205_is_free():
     assert int(np.sum(grid.data == UNKNOWN)) == 0
 
 
-@pytest.mark.parametrize("path", [TB3, DEPOT, ARENA])
-def test_geometry_area_and_membership(path):
-    grid = load_map(path)
+@pytest.mark.parametrize("path", [pytest.param(p, marks=needs_maps) for p in (TB3, DEPOT, ARENA)]
+                         + ["office", "cluttered", "movingai"])
+def test_geometry_area_and_membership(path, generated_maps):
+    grid = load_map(generated_maps.get(path, path))
     geo = occupancy_to_geometry(grid)
     mask = grid.blocked_mask()
     rho2 = grid.resolution ** 2
@@ -113,8 +124,10 @@ def test_geometry_area_and_membership(path):
         (*lo, *(lo + grid.resolution * np.array([grid.cols, grid.rows]))))
 
 
-def test_unknown_not_occupied_option():
-    grid = load_nav2_map(TB3)
+@pytest.mark.parametrize("path", [pytest.param(TB3, marks=needs_maps), "office"])
+def test_unknown_not_occupied_option(path, generated_maps):
+    grid = load_nav2_map(generated_maps.get(path, path))
+    assert np.any(grid.data == UNKNOWN)
     geo = occupancy_to_geometry(grid, unknown_is_occupied=False)
     assert geo.area == pytest.approx(np.sum(grid.data == OCCUPIED) * 0.05 ** 2, rel=1e-9)
 
@@ -129,28 +142,35 @@ def test_blocked_rectangles_cover_exactly():
     np.testing.assert_array_equal(paint, mask.astype(int))  # disjoint and covering
 
 
-def test_movingai_map_and_scen():
-    grid = load_movingai_map(ARENA)
-    lines = ARENA.read_text().splitlines()
+@pytest.mark.parametrize("which", [pytest.param("arena", marks=needs_maps), "generated"])
+def test_movingai_map_and_scen(which, generated_maps):
+    if which == "arena":
+        path, scen_path = ARENA, ARENA_SCEN
+    else:
+        path, scen_path = generated_maps["movingai"], generated_maps["movingai_scen"]
+    grid = load_movingai_map(path)
+    lines = path.read_text().splitlines()
+    h, w = int(lines[1].split()[1]), int(lines[2].split()[1])
     rows = lines[4:]
-    assert grid.data.shape == (49, 49)
+    assert grid.data.shape == (h, w)
     blocked_chars = sum(ch in "@OTW" for line in rows for ch in line)
+    assert 0 < blocked_chars < h * w
     assert int(np.sum(grid.data == OCCUPIED)) == blocked_chars
-    assert int(np.sum(grid.data == FREE)) == 49 * 49 - blocked_chars
+    assert int(np.sum(grid.data == FREE)) == h * w - blocked_chars
     # first text line is the top row
-    for x in range(49):
-        assert (grid.data[48, x] == OCCUPIED) == (rows[0][x] in "@OTW")
-    scen = load_movingai_scen(ARENA_SCEN)
-    assert len(scen) == len(ARENA_SCEN.read_text().splitlines()) - 1
+    for x in range(w):
+        assert (grid.data[h - 1, x] == OCCUPIED) == (rows[0][x] in "@OTW")
+    scen = load_movingai_scen(scen_path)
+    assert len(scen) == len(scen_path.read_text().splitlines()) - 1
     for s in scen:
-        assert (s.width, s.height) == (49, 49)
+        assert (s.width, s.height) == (w, h)
         for x, y in (s.start, s.goal):
             assert rows[y][x] in ".GS"
             p = movingai_cell_center(grid, x, y)
             row, col, inside = grid.cell_index(p[None])
             assert inside[0] and grid.data[row[0], col[0]] == FREE
-    scaled = load_map(ARENA, cell_size=0.5, origin=(1.0, 2.0))
-    assert scaled.extent().bounds == pytest.approx((1.0, 2.0, 25.5, 26.5))
+    scaled = load_map(path, cell_size=0.5, origin=(1.0, 2.0))
+    assert scaled.extent().bounds == pytest.approx((1.0, 2.0, 1.0 + w / 2, 2.0 + h / 2))
 
 
 def write_map(tmp: Path, pixels: np.ndarray, yaml_extra: str = "", magic: str = "P5") -> Path:
@@ -249,13 +269,13 @@ def test_broken_yaml(tmp_path, edit, field):
     assert exc.value.field == field
 
 
-def test_missing_files(tmp_path):
+def test_missing_files(tmp_path, generated_maps):
     with pytest.raises(InputError, match="cannot read"):
         load_nav2_map(tmp_path / "none.yaml")
     with pytest.raises(InputError, match="unknown map type"):
         load_map(tmp_path / "x.png")
     with pytest.raises(InputError, match="MovingAI"):
-        load_map(TB3, cell_size=2.0)
+        load_map(generated_maps["office"], cell_size=2.0)
 
 
 @pytest.mark.parametrize("text, field", [
@@ -314,3 +334,63 @@ def test_office_map_is_regenerated_by_its_script(tmp_path):
     grid = load_nav2_map(repo / "missions" / "maps" / "office.yaml")
     assert grid.data.shape == (160, 240)
     assert int(np.sum(grid.data == UNKNOWN)) == 30 * 16  # the 1.5 m x 0.8 m unscanned patch
+
+
+def test_generated_scenario_lengths_are_octile_shortest_paths(generated_maps):
+    """The .scen lengths against scipy's Dijkstra on a graph built here (8-neighbour
+    moves, diagonal only when both side cells are passable: MovingAI's rule)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    lines = generated_maps["movingai"].read_text().splitlines()
+    rows = lines[4:]
+    h, w = len(rows), len(rows[0])
+    ok = np.array([[ch in ".GS" for ch in line] for line in rows])
+    src, dst, cost = [], [], []
+    for y in range(h):
+        for x in range(w):
+            if not ok[y, x]:
+                continue
+            for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+                nx, ny = x + dx, y + dy
+                if not (0 <= nx < w and 0 <= ny < h and ok[ny, nx]):
+                    continue
+                if dx and dy and not (ok[y, nx] and ok[ny, x]):
+                    continue
+                src.append(y * w + x)
+                dst.append(ny * w + nx)
+                cost.append(np.sqrt(2.0) if dx and dy else 1.0)
+    graph = coo_matrix((cost, (src, dst)), shape=(h * w, h * w)).tocsr()
+    scen = load_movingai_scen(generated_maps["movingai_scen"])
+    assert len(scen) == 8
+    for s in scen:
+        d = dijkstra(graph, directed=False, indices=s.start[1] * w + s.start[0])
+        assert s.optimal_length == pytest.approx(d[s.goal[1] * w + s.goal[0]], abs=1e-7)
+        assert s.bucket == int(s.optimal_length // 4)
+        assert ok[s.start[1], s.start[0]] and ok[s.goal[1], s.goal[0]]
+
+
+def test_generated_maps_are_reproducible(tmp_path, generated_maps):
+    from navtool.io.map_factory import cluttered_map, movingai_map
+
+    again = cluttered_map(7, folder=tmp_path)
+    for suffix in (".yaml", ".pgm"):
+        assert again.with_suffix(suffix).read_bytes() == \
+            generated_maps["cluttered"].with_suffix(suffix).read_bytes()
+    m, sc = movingai_map(7, folder=tmp_path)
+    assert m.read_bytes() == generated_maps["movingai"].read_bytes()
+    assert sc.read_bytes() == generated_maps["movingai_scen"].read_bytes()
+    other = cluttered_map(8, folder=tmp_path)
+    assert other.with_suffix(".pgm").read_bytes() != again.with_suffix(".pgm").read_bytes()
+    # the corner zones are free and joined by a passage (label of the eroded free space)
+    from scipy import ndimage
+
+    from navtool.io.map_factory import cluttered_corners
+
+    grid = load_map(again)
+    free = ndimage.binary_erosion(grid.data == FREE, iterations=6)
+    labels, _ = ndimage.label(free)
+    (sx, sy), (gx, gy) = cluttered_corners(15.0)
+    a = labels[int(sy / 0.05), int(sx / 0.05)]
+    assert a != 0 and a == labels[int(gy / 0.05), int(gx / 0.05)]
+    assert 0.15 < float(np.mean(grid.data == OCCUPIED)) < 0.3

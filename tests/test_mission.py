@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import MAPS
 
 from navtool.core.geometry import FreeSpace1D, FreeSpace2D, FreeSpace3D
 from navtool.core.models import DubinsCar, SingleIntegrator
@@ -16,7 +17,6 @@ from navtool.io.mission import Circle, load_mission
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 
 BASE = """format = "navtool.mission/1"
 name = "test"
@@ -224,7 +224,7 @@ goal_radius = 0.2
 """
 
 
-@pytest.mark.skipif(not MAPS.is_dir(), reason="shared maps not available")
+@pytest.mark.skipif(not MAPS.is_dir(), reason="../shared/maps not present beside the clone")
 def test_map_missions(tmp_path):
     depot = MAPS / "nav2_depot" / "depot.yaml"
     m = load_mission(write(tmp_path, OFFICE_MAP.format(map=depot, start="[2.0, 2.0]",

@@ -236,10 +236,12 @@ def test_observed_order_of_convergence():
     assert 0.7 <= order <= 1.3, (vals, order)
 
 
-def test_notes_case_against_monte_carlo():
-    # NOTES.md: v = 1, Σ = 1 (κ = 1), domain [−1, 1]² (here p = 50), goal r = 0.15 at
-    # (0.5, 0), start (−0.5, 0, 0): Monte Carlo 0.2286 ± 0.004. The grid value at
-    # 64²×32 must lie within its own two-grid error estimate (order ½ bound) of it.
+def test_reference_case_against_monte_carlo():
+    # a reference case measured by Monte Carlo in this project's early trials (the car's
+    # degenerate diffusion, docs/design.md §4): v = 1, Σ = 1 (κ = 1), domain [−1, 1]²
+    # (here p = 50), goal r = 0.15 at (0.5, 0), start (−0.5, 0, 0): 0.2286 ± 0.004. The
+    # grid value at 64²×32 must lie within its own two-grid error estimate (order ½
+    # bound) of it.
     leg = CanonicalLeg("dubins", 2, (1.0, 1.0), 50.0, (0.5, 0.0), 0.15, 1.0)
     start = np.array([[-0.5, 0.0, 0.0]])
     fine, coarse = solve_car(leg, 64, 32), solve_car(leg, 32, 32)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import MAPS
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from plan_checks import assert_plan_ok, check_plan, leg_margins
@@ -35,20 +36,16 @@ from navtool.io.plan_file import write_plan
 from navtool.planning import plan_mission
 
 REPO = Path(__file__).resolve().parents[1]
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
 TB3 = MAPS / "turtlebot3_world" / "map.yaml"
 DEPOT = MAPS / "nav2_depot" / "depot.yaml"
 ARENA = MAPS / "movingai_arena" / "arena.map"
-needs_maps = pytest.mark.skipif(not MAPS.is_dir(), reason="shared maps not available")
+needs_maps = pytest.mark.skipif(not MAPS.is_dir(),
+                                reason="../shared/maps not present beside the clone")
 
 
 @pytest.fixture(scope="module")
 def catalog():
     return Catalog.open()
-
-
-def models_in_catalog() -> set[str]:
-    return {e.leg.model for e in Catalog.open().entries}
 
 
 def write_mission(path: Path, *, workspace: str, start, goal, goal_radius: float,
@@ -106,10 +103,8 @@ def _shipped():
 @pytest.mark.parametrize("path", _shipped())
 def test_shipped_mission_plans_and_passes_the_check(path, catalog):
     mission = load_mission(path)
-    model = mission.vehicle.name
-    if model not in models_in_catalog():
-        pytest.skip(f"no {model!r} tables in tables/catalog.json yet (the car-* tables "
-                    "are still being built); this test runs once they ship")
+    # the shipped catalog holds tables for every shipped mission's model
+    assert catalog.shapes(mission.vehicle.name, mission.vehicle.spatial_dim)
     plan = plan_and_check(path, catalog)
     assert plan["mission"]["sha256"] == mission.sha256
     assert plan["planner"]["seed"] == mission.planner.seed
@@ -177,6 +172,34 @@ def test_movingai_arena_scen_pairs(tmp_path, catalog, k):
     length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
     assert math.isclose(plan["planner"]["path_length"], length, rel_tol=1e-9)
     assert length >= float(np.linalg.norm(goal - start)) * (1 - 1e-12)
+
+
+# ------------------------------------------------- maps the project generates
+def test_generated_cluttered_map_plans(tmp_path, catalog):
+    from navtool.io.map_factory import cluttered_corners, cluttered_map
+
+    yaml = cluttered_map(11, size=5.0, resolution=0.1, folder=tmp_path, density=0.08)
+    start, _ = cluttered_corners(5.0)
+    path = write_mission(tmp_path / "room.toml", workspace=f'map = "{yaml}"\n'
+                         "clearance = 0.1", start=start, goal=(4.25, 4.25),
+                         goal_radius=0.2, sigma=0.1)
+    plan = plan_and_check(path, catalog)
+    assert len(plan["legs"]) >= 2
+
+
+def test_generated_movingai_pair_plans(tmp_path, catalog):
+    from navtool.io.map_factory import movingai_map
+
+    map_path, scen_path = movingai_map(3, folder=tmp_path, width=16, height=12, blocks=3,
+                                       pairs=4)
+    grid = load_map(map_path)
+    scen = max(load_movingai_scen(scen_path), key=lambda s: s.optimal_length)
+    start = movingai_cell_center(grid, *scen.start)
+    goal = movingai_cell_center(grid, *scen.goal)
+    path = write_mission(tmp_path / "ai.toml", workspace=f'map = "{map_path}"\n'
+                         "clearance = 0.1", start=start, goal=goal, goal_radius=0.2)
+    plan = plan_and_check(path, catalog)
+    assert plan["planner"]["path_length"] >= scen.optimal_length / np.sqrt(2) * (1 - 1e-9)
 
 
 # ------------------------------------------------------------- reproducibility

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from conftest import MAPS
 from scipy.spatial import cKDTree
 
 from navtool.core.geometry import FreeSpace1D, FreeSpace2D
@@ -21,8 +22,8 @@ from navtool.io.mission import load_mission
 from navtool.io.ompl_planner import available_planners, plan_path
 
 REPO = Path(__file__).resolve().parents[1]
-MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"  # ../shared beside the repo
-needs_maps = pytest.mark.skipif(not MAPS.is_dir(), reason="shared maps not available")
+needs_maps = pytest.mark.skipif(not MAPS.is_dir(),
+                                reason="../shared/maps not present beside the clone")
 
 
 def independent_check(grid, waypoints: np.ndarray, clearance: float) -> None:
@@ -73,13 +74,14 @@ def map_pairs(space, grid, rng, count: int) -> list[tuple[np.ndarray, np.ndarray
     return pairs
 
 
-@needs_maps
 @pytest.mark.parametrize("map_name, clearance, seed", [
-    ("turtlebot3_world/map.yaml", 0.1, 1),
-    ("nav2_depot/depot.yaml", 0.15, 2),
+    pytest.param("turtlebot3_world/map.yaml", 0.1, 1, marks=needs_maps),
+    pytest.param("nav2_depot/depot.yaml", 0.15, 2, marks=needs_maps),
+    ("office", 0.15, 3),
+    ("cluttered", 0.1, 4),
 ])
-def test_nav2_maps(map_name, clearance, seed):
-    grid = load_map(MAPS / map_name)
+def test_nav2_maps(map_name, clearance, seed, generated_maps):
+    grid = load_map(generated_maps.get(map_name, MAPS / map_name))
     space = FreeSpace2D(grid.extent(), [], [occupancy_to_geometry(grid)], clearance)
     rng = np.random.default_rng(seed)
     for s, g in map_pairs(space, grid, rng, 3):
@@ -93,14 +95,19 @@ def test_nav2_maps(map_name, clearance, seed):
         independent_check(grid, w, clearance)
 
 
-@needs_maps
-def test_movingai_scenarios():
-    grid = load_map(MAPS / "movingai_arena" / "arena.map")
+@pytest.mark.parametrize("which", [pytest.param("arena", marks=needs_maps), "generated"])
+def test_movingai_scenarios(which, generated_maps):
+    if which == "arena":
+        map_path = MAPS / "movingai_arena" / "arena.map"
+        scen_path = map_path.with_name("arena.map.scen")
+    else:
+        map_path, scen_path = generated_maps["movingai"], generated_maps["movingai_scen"]
+    grid = load_map(map_path)
     clearance = 0.1
     space = FreeSpace2D(grid.extent(), [], [occupancy_to_geometry(grid)], clearance)
-    scen = load_movingai_scen(MAPS / "movingai_arena" / "arena.map.scen")
+    scen = load_movingai_scen(scen_path)
     rng = np.random.default_rng(5)
-    picked = rng.choice(len(scen), 10, replace=False)
+    picked = rng.choice(len(scen), min(10, len(scen)), replace=False)
     planned = 0
     for k in picked:
         s = movingai_cell_center(grid, *scen[k].start)
@@ -113,7 +120,7 @@ def test_movingai_scenarios():
         # octile optimum ≥ Euclidean any-angle optimum ≥ straight line; ours is a free path
         assert path.length >= np.linalg.norm(g - s) * (1 - 1e-12)
         planned += 1
-    assert planned >= 8
+    assert planned >= 0.8 * len(picked)
 
 
 def two_disks_space():

@@ -3,7 +3,7 @@
 Fixtures are exact tables built from closed forms (1-D interval: g linear; 2-D annulus:
 g = ln(1/r)/ln(1/ε)); the oracles are the scale-function quadratures of the 1-D
 diffusion with the table's own (interpolated, saturated) drift, and the identity
-E[cost] = −log g(q₀) of the unbounded optimal law (DESIGN.md §2).
+E[cost] = −log g(q₀) of the unbounded optimal law (docs/design.md §2).
 
 Tolerances: success counts against exact values use the two-sided Clopper–Pearson
 interval at 99.9 % widened by the stated residual Euler–Maruyama bias after the
@@ -188,7 +188,7 @@ def test_interval_success_and_cost_against_quadrature(bound):
     m, lo, up = mean_interval(res.cost[:, 0], CONF)
     assert lo - dt <= cost <= up + dt
     if not np.isfinite(bound):
-        # the unbounded law: E[cost] = −log g(x0) and success 1 (DESIGN.md §2) hold for
+        # the unbounded law: E[cost] = −log g(x0) and success 1 (docs/design.md §2) hold for
         # the exact field; the table's interpolation near the wall costs a deficit that
         # the quadrature of the table's own law gives exactly and that is first order
         # in the grid spacing (halving the spacing halves it, within 20 %)

@@ -9,7 +9,7 @@ Every entry is a :class:`TableSpec`: an identifier, a canonical leg
 * 2-D integrator: superellipses from round rooms to long corridors: aspect
   1/b ∈ {1, 1.4, 2, 3, 4} × exponent p ∈ {2, 4, 8}, goal on the axis at
   x = 0.55, radius 0.12·b. Laplace's equation is scale- and rotation-invariant, so
-  each table serves every leg of its shape exactly (DESIGN.md §3).
+  each table serves every leg of its shape exactly (docs/design.md §3).
 * 3-D integrator: superellipsoids (1, b, b) with b ∈ {1, 0.5}, p ∈ {2, 4}.
 * Car: rounded rectangles (p = 4) with b ∈ {1, 0.5, 0.3} over a κ family
   κ = v/(σ²ℓ) ∈ {0.05, 0.15, 0.5, 1.5, 5}, which spans the paper's robot

@@ -3,7 +3,7 @@
 For a plan (legs with placed tables) and the mission start, :func:`certify` computes
 
 * per leg, the closed-loop success probability with the saturated law (paper §IV;
-  DESIGN.md §2), two ways by Monte Carlo:
+  docs/design.md §2), two ways by Monte Carlo:
 
   (a) from the arrival states of the previous leg in the end-to-end run (what the
       mission actually sees), with a two-sided Clopper–Pearson interval;

@@ -2,7 +2,7 @@
 
 With the applied input u = sat(u*) the success probability h (reach G before leaving D)
 solves the linear PDE of the uncontrolled problem with the added drift G·sat(u*)
-(DESIGN.md §2). In canonical units (x = ℓ x̃, t = t̃/σ²):
+(docs/design.md §2). In canonical units (x = ℓ x̃, t = t̃/σ²):
 
 * integrator: ½Δh + β·∇h = 0, β = ℓ Rᵀ sat_B(u*)/σ² = sat_{Bℓ/σ²}(c), with
   c = ∇log g the table's control field (u* = σ² R c/ℓ);

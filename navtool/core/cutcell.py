@@ -1,6 +1,6 @@
 r"""Cut-cell (Shortley–Weller) geometry and the monotone operator on a node grid.
 
-A canonical single-integrator leg (DESIGN.md §3) has the domain
+A canonical single-integrator leg (docs/design.md §3) has the domain
 D = {x : F(x) = Σ_k |x_k/a_k|^p < 1} and the closed goal ball
 G = {x : |x − c| ≤ ε}. Nodes of a uniform grid over the box Π_k [−a_k, a_k] are
 *unknown* when they lie in D \ G, *outer* when F ≥ 1 (g = 0) and *goal* when in G

@@ -1,4 +1,4 @@
-"""Waypoints along a path and the maximal domain of every leg (DESIGN.md §3, eq. 13).
+"""Waypoints along a path and the maximal domain of every leg (docs/design.md §3, eq. 13).
 
 Placement
 ---------

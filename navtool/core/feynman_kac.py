@@ -7,7 +7,7 @@ g = 0 on ∂D is
           d\zeta = b(\zeta)\,dt + G(\zeta)\Sigma(\zeta)\,dW,
 
 the probability that the *uncontrolled* process from q reaches the goal before leaving
-the domain. In a canonical leg's units (DESIGN.md §3) the integrator is dζ = dW (g does
+the domain. In a canonical leg's units (docs/design.md §3) the integrator is dζ = dW (g does
 not depend on σ or the scale) and the car is dx = κ cos θ dt, dy = κ sin θ dt, dθ = dW.
 
 This is the independent check of the grid solvers and the baseline of the benchmarks.

@@ -1,4 +1,4 @@
-r"""Free space and exact containment of convex domains (DESIGN.md §3, paper eq. 13).
+r"""Free space and exact containment of convex domains (docs/design.md §3, paper eq. 13).
 
 The free space P = S \ (O ⊕ B_c) is the set of points of the workspace S at distance
 ≥ c (the clearance) from every obstacle and from the complement of S. Three concrete

@@ -4,7 +4,7 @@ Every model exposes vectorised drift ``b``, input matrix ``G`` and diffusion ``�
 (arrays of states in, arrays out), the diffusion matrix A = G Σ Σᵀ Gᵀ, the optimal
 law u* = Σ Σᵀ Gᵀ ∇log g (eq. 5) and the saturation of an input to the vehicle's bound.
 
-Built in (DESIGN.md §2):
+Built in (docs/design.md §2):
 
 * :class:`SingleIntegrator` in 1, 2 or 3 dimensions: b = 0, G = I, Σ = σ I.
 * :class:`DubinsCar`, q = (x, y, θ): b = (v cos θ, v sin θ, 0), G = e_θ, Σ = σ

@@ -14,7 +14,7 @@ dθ = β dt̃ + dW̃ with β = ω/σ². Its success probability solves
 and g = 0 where the drift leaves D (the diffusion is degenerate). Open loop β = 0 gives
 the table g; the optimal law is ω* = σ² ∂θ log g (eq. 5). Closed loop with the bounded
 input, β = sat_{ω_max/σ²}(∂θ log g), gives the success probability h of the saturated
-controller (DESIGN.md §2).
+controller (docs/design.md §2).
 
 :func:`solve_car` discretises with the monotone Markov chain of
 :mod:`navtool.core.pde_car_scheme` (each heading split between its two bracketing

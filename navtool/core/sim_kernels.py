@@ -13,7 +13,7 @@ Paths
     Brownian motion, so simulating in the canonical frame is exact in law. For the car,
     dx̃ = (v/ℓ) cos θ̃ dt, dθ̃ = ω dt + σ dW (θ̃ = θ − α).
 
-Boundary monitoring (DESIGN.md §4)
+Boundary monitoring (docs/design.md §4)
     Integrator: the Euler–Maruyama path is checked at the steps only, which misses
     excursions between steps and overstates success by O(√dt). Two corrections:
 
@@ -25,7 +25,7 @@ Boundary monitoring (DESIGN.md §4)
       (1 − F)/|∇F|. Valid also when the drift is large on the step's scale, e.g. the
       unbounded law σ²∇log g ~ σ²/dist next to ∂D.
     * ``shift`` (Gobet–Menozzi): the domain shrinks and the goal grows by
-      δ = c₀·s·√dt with c₀ = −ζ(1/2)/√(2π) ≈ 0.5826 (NOTES.md); it assumes a drift
+      δ = c₀·s·√dt with c₀ = −ζ(1/2)/√(2π) ≈ 0.5826 (docs/design.md §4); it assumes a drift
       that is smooth on the scale s√dt, so it over-corrects next to ∂D under the
       unbounded law (tests/test_simulate.py measures both).
 

@@ -1,6 +1,6 @@
 """Closed-loop Monte Carlo of the switched controller over a sequence of legs.
 
-The law (paper §IV, DESIGN.md §2): on leg i the applied input is u = sat(u*_i(q)),
+The law (paper §IV, docs/design.md §2): on leg i the applied input is u = sat(u*_i(q)),
 u*_i = Σ Σᵀ Gᵀ ∇log g_i (eq. 5) from leg i's table (integrator u* = σ² R c/ℓ, car
 ω* = σ² ∂θ log g), held constant for one control period 1/f (zero-order hold, the
 period restarting at each switch); on hitting G_i the controller switches to leg i+1
@@ -164,8 +164,7 @@ def default_dt(legs: Sequence[PlacedTable], control_rate: float) -> float:
     exit-time corrections (the Brownian-bridge crossing probability and the
     Gobet–Menozzi shift) treat the boundary as flat and the drift as frozen over one
     step; with the step's reach 1 % of the boundary's radius of curvature (≥ λ) the
-    residual error is first order in dt (NOTES.md: on the annulus the corrected
-    estimate was within 10⁻³ of the exact value already at σ√dt = ε). Car: the heading
+    residual error is first order in dt (docs/design.md §4). Car: the heading
     noise per step σ√dt ≤ 0.05 rad and the distance per step v·dt ≤ λ_i/100 (so the
     chord of a step follows the arc within the crossing test's accuracy). The step is
     then the control period divided by ⌈period/dt_max⌉. (10 ε caps λ by the goal: a

@@ -1,10 +1,10 @@
 """Exact binomial statistics: Clopper–Pearson bounds, a sequential test, the mission bound.
 
 Everything Monte Carlo in navtool reports a proportion with an exact interval
-(DESIGN.md §4): the Clopper–Pearson interval inverts the binomial tail, so its coverage
+(docs/design.md §4): the Clopper–Pearson interval inverts the binomial tail, so its coverage
 is at least the nominal confidence for every true p and every sample size.
 
-The mission certificate (DESIGN.md §2) is the product over legs of each leg's worst-start
+The mission certificate (docs/design.md §2) is the product over legs of each leg's worst-start
 success lower bound: by the strong Markov property of the switched closed loop (paper
 §IV), P[mission] ≥ Π_i min_{q ∈ ∂G_{i−1}} P^q[leg i succeeds]. With each leg's bound
 at confidence 1 − α/N, the union bound (Bonferroni over the N legs) makes the product a
@@ -258,7 +258,7 @@ def mission_lower_bound(leg_lower_bounds, leg_confidence: float | None = None
     .. math:: P[\text{mission}] \ge \prod_i \min_{q \in \partial G_{i-1}} p_i(q)
               \ge \prod_i L_i
 
-    The first inequality is the strong Markov property (DESIGN.md §2), the second
+    The first inequality is the strong Markov property (docs/design.md §2), the second
     holds when every L_i ≤ min_q p_i(q); if each holds with probability ≥ 1 − α/N,
     all hold together with probability ≥ 1 − α (Bonferroni).
 

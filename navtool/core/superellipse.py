@@ -1,4 +1,4 @@
-"""Superellipse and superellipsoid domains (DESIGN.md §3).
+"""Superellipse and superellipsoid domains (docs/design.md §3).
 
 D = { x : F(x) < 1 },  F(x) = Σ_k |y_k / a_k|^p,  y = Rᵀ (x − c) / 1,
 

@@ -1,6 +1,6 @@
 """Success-function tables in memory: canonical legs, tables, and their placement.
 
-A *canonical leg* (DESIGN.md §3) is a domain centred at the origin with its major axis on
+A *canonical leg* (docs/design.md §3) is a domain centred at the origin with its major axis on
 x (semi-axis 1), an exponent p, and a goal ball on the x-axis towards +x. A *table* is g
 solved once on it, stored on a uniform node grid together with the control field
 c = Gᵀ ∇log g in canonical coordinates (integrator: ∇log g; car: ∂θ log g).

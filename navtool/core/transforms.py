@@ -1,4 +1,4 @@
-"""Similarity maps that place a canonical leg in the world (DESIGN.md §3).
+"""Similarity maps that place a canonical leg in the world (docs/design.md §3).
 
 world = offset + scale · R · canonical for positions; for the car the heading shifts by
 the rotation angle, θ_world = θ_canonical + angle. Gradients transform covariantly:

@@ -2,7 +2,7 @@
 
 Per leg i the generated C evaluates, in single precision (d = q_pos − c_i):
 
-* the domain level F(q) = Σ_k |(Rᵢᵀ d)_k / a_ik|^p (superellipse, DESIGN.md §3), as
+* the domain level F(q) = Σ_k |(Rᵢᵀ d)_k / a_ik|^p (superellipse, docs/design.md §3), as
   ``level_matrix`` = Rᵢᵀ / a_ik row by row;
 * the goal test ‖q_pos − q_i‖² ≤ εᵢ² (closed ball);
 * the grid coordinates x_k = ((Rᵢᵀ d)_k / ℓᵢ − lower_k) / h_k, as ``grid_matrix`` =

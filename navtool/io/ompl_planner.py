@@ -2,7 +2,7 @@
 
 The waypoint sequence of the paper (§III: "RRTs, potential, or harmonic fields") comes
 from a sampling planner on the deterministic part of the dynamics, i.e. on positions in
-R^d. For the Dubins car the goal sets hold every heading (DESIGN.md §2), so its path is
+R^d. For the Dubins car the goal sets hold every heading (docs/design.md §2), so its path is
 planned in R² as well.
 
 How OMPL is driven (facts in docs/mission-format.md, "Planners"):
