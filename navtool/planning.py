@@ -14,6 +14,7 @@ cost is read from the table of the shape whose κ is nearest the one the leg wou
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -27,6 +28,8 @@ from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 
 __all__ = ["PlanResult", "plan_mission"]
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -171,14 +174,20 @@ def _route(mission, space, start, goal, turning):
         if frac > 0:
             routed = replace(mission, clearance=mission.clearance + frac * diag).free_space()
             if not (routed.is_free(start[None])[0] and routed.is_free(goal[None])[0]):
+                _log.info("routing margin %.3g m (%g%% of the diagonal): start or goal not "
+                          "free with it, relaxing", frac * diag, 100 * frac)
                 continue
         else:
             routed = space
         try:
-            return plan_path(routed, start, goal, planner=mission.planner.name,
+            path = plan_path(routed, start, goal, planner=mission.planner.name,
                              iterations=mission.planner.iterations, seed=mission.planner.seed,
                              goal_tolerance=0.0, turning_radius=turning)
+            _log.info("routed with margin %.3g m (%g%% of the diagonal) on top of the "
+                      "clearance", frac * diag, 100 * frac)
+            return path
         except PlanningError as exc:
+            _log.info("routing margin %.3g m: no path (%s), relaxing", frac * diag, exc)
             last_error = exc
     raise last_error
 

@@ -25,11 +25,14 @@ its two-grid error estimate), float32.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 from navtool.core.tables import CanonicalLeg, Table
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "TableSpec",
@@ -115,6 +118,8 @@ def nearest_kappa(candidates: Iterable[float], kappa: float) -> tuple[float, flo
     if not cands:
         raise ValueError("no candidate kappa")
     best = min(cands, key=lambda k: abs(math.log(k) - math.log(kappa)))
+    _log.debug("nearest κ to %.4g among %s: %g (ratio %.3g)", kappa,
+               ", ".join(f"{k:g}" for k in sorted(cands)), best, best / kappa)
     return best, best / kappa
 
 

@@ -22,6 +22,7 @@ unknowns of the normalised system (rows scaled to unit diagonal).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +39,8 @@ from navtool.core.pde_car_kernels import (
 from navtool.core.pde_car_scheme import CarScheme, assemble_car_scheme, scheme_matrix
 from navtool.core.tables import CanonicalLeg
 from navtool.errors import SolverError
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["SolveResult", "solve_scheme", "coarsen_grid", "build_hierarchy", "METHODS"]
 
@@ -270,7 +273,16 @@ def _solve_auto(leg, scheme, turn_drift, rhs, bnorm, tol, x0) -> SolveResult:
         g, res, it, sw, hist = _solve_multigrid(
             scheme, levels, rhs, bnorm, tol, _AUTO_MG_CYCLES, x0)
         label = f"geometric multigrid V(2,2), {len(levels)} levels, line GS smoother"
+    if label:
+        _log.info("car solve (κ = %g): %s, residual %.3g after %d iterations", kappa,
+                  label, res, it)
     if not res <= tol:
+        if label:
+            _log.info("car solve (κ = %g): stalled at residual %.3g > tol %.3g; falling "
+                      "back to BiCGStab", kappa, res, tol)
+        else:
+            _log.info("car solve (κ = %g < %g): BiCGStab with a V-cycle preconditioner",
+                      kappa, _AUTO_MG_KAPPA)
         levels = levels or build_hierarchy(leg, scheme, turn_drift)
         g, res, it2, sw2, hist2 = _solve_bicgstab(scheme, levels, rhs, bnorm, tol, 200, g)
         it, sw, hist = it + it2, sw + sw2, hist + hist2

@@ -8,6 +8,7 @@ loaded lazily, each checked against the hash the catalog records.
 from __future__ import annotations
 
 import json
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,8 @@ from navtool.core.tables import CanonicalLeg, Table
 from navtool.errors import FormatError, TableError
 from navtool.io.atomic import atomic_write_text
 from navtool.io.table_file import load_table
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["CATALOG_FORMAT", "CatalogEntry", "Catalog", "default_tables_dir"]
 
@@ -126,6 +129,10 @@ class Catalog:
             )
         if table_id not in self._cache:
             self._cache[table_id] = load_table(self.directory / entry.file, entry.sha256)
+            _log.info("table %s: read %s (sha256 %s… verified)", table_id, entry.file,
+                      entry.sha256[:12])
+        else:
+            _log.info("table %s: cache hit (already in memory)", table_id)
         return self._cache[table_id]
 
     def shapes(self, model: str, dim: int) -> list[CanonicalLeg]:
@@ -147,8 +154,12 @@ class Catalog:
             raise TableError("no table in the catalog has this geometry",
                              file=str(self.directory / "catalog.json"))
         if shape.model != "dubins":
+            _log.debug("table %s: the one table of its geometry", matches[0].id)
             return matches[0], 1.0
         if kappa is None or not kappa > 0:
             raise ValueError("a car leg needs kappa > 0 to select a table")
         best, ratio = nearest_kappa([e.leg.kappa for e in matches], kappa)
-        return next(e for e in matches if e.leg.kappa == best), ratio
+        chosen = next(e for e in matches if e.leg.kappa == best)
+        _log.info("table %s selected for κ = %.4g (nearest of %d, κ_table/κ_leg = %.3g)",
+                  chosen.id, kappa, len(matches), ratio)
+        return chosen, ratio
