@@ -304,11 +304,14 @@ def test_rich_table_lists_every_leg(good_run):
     plan = json.loads((tmp / "again.plan.json").read_text())
     n = len(plan["legs"])
     assert f"{n} legs" in r.stdout
-    rows = [line for line in r.stdout.splitlines() if line.startswith("│")]
-    first_cells = [line.split("│")[1].strip() for line in rows]
+    # wide (boxed) or narrow layout: a row per leg, its table id whole on it
+    rows = {}
+    for line in r.stdout.splitlines():
+        cells = line.replace("│", " ").split()
+        if cells and cells[0].isdigit():
+            rows[int(cells[0])] = cells
     for leg in plan["legs"]:
-        assert str(leg["index"]) in first_cells
-        assert leg["table"]["id"][:8] in r.stdout
+        assert leg["table"]["id"] in rows[leg["index"]]
     assert "wrote" in r.stdout and "again.plan.json" in r.stdout
 
 

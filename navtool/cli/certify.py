@@ -117,13 +117,19 @@ def _plot(plan_dict, doc, legs, rate, seed, path, dt) -> None:
 
 
 def _print(doc: dict, out: Path, plot: Path | None) -> None:
-    from rich.table import Table as RichTable
+    from navtool.cli.common import is_narrow, new_table
 
     conf = doc["confidence"]
-    t = RichTable(title=f"certificate ({doc['paths']} paths, seed {doc['seed']}, "
-                        f"step {doc['step']:.2g} s, {conf:.0%} intervals)")
-    for col in ("leg", "success (from arrivals)", "worst start ≥", "grid h (worst)",
-                "E[cost]", "time q50 / q90 [s]", "max |u|", "saturated"):
+    c = console()
+    narrow = is_narrow(c)
+    t = new_table(c, f"certificate ({doc['paths']} paths, seed {doc['seed']}, "
+                     f"step {doc['step']:.2g} s, {conf:.0%} intervals)")
+    cols = (("leg", "success \\[interval]", "worst ≥", "grid h", "E\\[cost]", "t50/t90 s",
+             "max|u|", "sat") if narrow else
+            ("leg", "success (from arrivals)", "worst start ≥", "grid h (worst)",
+             "E\\[cost]", "time q50 / q90 \\[s]", "max |u|", "saturated"))
+    digits = 3 if narrow else 4
+    for col in cols:
         t.add_column(col, justify="right")
     for leg in doc["legs"]:
         s = leg["success"]
@@ -132,15 +138,15 @@ def _print(doc: dict, out: Path, plot: Path | None) -> None:
         cost = leg["control_cost"]
         t.add_row(
             str(leg["index"]),
-            f"{s['estimate']:.4f} [{s['lower']:.4f}, {s['upper']:.4f}]",
-            f"{leg['worst_start_lower_bound']:.4f}",
+            f"{s['estimate']:.{digits}f} [{s['lower']:.{digits}f}, {s['upper']:.{digits}f}]",
+            f"{leg['worst_start_lower_bound']:.{digits}f}",
             "" if g.get("success_worst_candidate") is None
-            else f"{g['success_worst_candidate']:.4f}",
+            else f"{g['success_worst_candidate']:.{digits}f}",
             "" if cost.get("mean") is None else f"{cost['mean']:.3g}",
-            "" if tt.get("q50") is None else f"{tt['q50']:.3g} / {tt['q90']:.3g}",
+            "" if tt.get("q50") is None else
+            f"{tt['q50']:.3g}{'/' if narrow else ' / '}{tt['q90']:.3g}",
             f"{leg['max_input']:.3g}", f"{leg['saturated_share']:.0%}",
         )
-    c = console()
     c.print(t)
     m = doc["mission"]
     e = m["success_end_to_end"]

@@ -8,7 +8,11 @@ from contextlib import contextmanager
 
 import click
 
-__all__ = ["console", "err_console", "print_json", "progress_bar", "quiet"]
+__all__ = ["console", "err_console", "print_json", "progress_bar", "quiet", "NARROW",
+           "is_narrow", "new_table"]
+
+#: Terminal width below which tables use their narrow layout (80-column terminals).
+NARROW = 100
 
 
 def console():
@@ -23,6 +27,25 @@ def err_console():
     from rich.console import Console
 
     return Console(stderr=True)
+
+
+def is_narrow(con) -> bool:
+    """Whether ``con`` (a rich Console) is narrower than :data:`NARROW` columns."""
+    return con.width < NARROW
+
+
+def new_table(con, title: str | None = None, **kwargs):
+    """A rich Table; on a narrow console with light borders and one-space padding."""
+    from rich import box
+    from rich.table import Table
+
+    if is_narrow(con):
+        kwargs.setdefault("box", box.SIMPLE_HEAD)
+        kwargs.setdefault("padding", (0, 1))
+        kwargs.setdefault("pad_edge", False)
+        kwargs.setdefault("show_edge", False)
+        kwargs.setdefault("collapse_padding", True)
+    return Table(title=title, **kwargs)
 
 
 def quiet() -> bool:

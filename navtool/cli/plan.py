@@ -59,31 +59,49 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
 
 
 def _print_legs(result, out: Path, plot: Path | None) -> None:
-    from rich.table import Table as RichTable
+    """Print the legs as a table.
+
+    Narrow terminals (< 100 columns) drop the 'from' column (leg i starts where leg
+    i − 1 ends) and the domain's angle, and shorten the headers. Ids are never cut.
+    """
+    from navtool.cli.common import is_narrow, new_table
 
     p = result.plan
-    t = RichTable(title=f"{p['mission']['name'] or p['mission']['file']}: "
-                        f"{len(p['legs'])} legs")
-    for col in ("leg", "from", "to", "goal r", "domain (semi-axes, p, angle)", "table",
-                "E[cost] = −log g"):
-        t.add_column(col, justify="left" if col in ("table", "from", "to") else "right")
+    c = console()
+    narrow = is_narrow(c)
+    t = new_table(c, f"{p['mission']['name'] or p['mission']['file']}: {len(p['legs'])} legs")
+    kappa = any("kappa_ratio" in leg["table"] for leg in p["legs"])
+    cols = ["leg"] + ([] if narrow else ["from"]) + [
+        "to", "r" if narrow else "goal r",
+        "domain a×b p" if narrow else "domain (semi-axes, p, angle)", "table"] + (
+        ["κ×"] if kappa else []) + ["E\\[cost]" if narrow else "E\\[cost] = −log g"]
+    ids = max(len(leg["table"]["id"]) for leg in p["legs"])
+    for col in cols:
+        left = col in ("table", "from", "to")
+        t.add_column(col, justify="left" if left else "right",
+                     no_wrap=narrow or col == "table",
+                     min_width=ids if col == "table" else None)
 
     def pt(v):
         return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
     for leg in p["legs"]:
         dom = leg["domain"]
-        shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f", p={dom['exponent']:g}"
-        if "angle" in dom:
-            shape += f", {dom['angle']:.2f} rad"
-        tab = leg["table"]["id"]
-        if "kappa_ratio" in leg["table"]:
-            tab += f" (κ×{leg['table']['kappa_ratio']:.2f})"
+        if narrow:  # the angle is in plan.json and in the picture
+            shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f" p{dom['exponent']:g}"
+        else:
+            shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f", p={dom['exponent']:g}"
+            if "angle" in dom:
+                shape += f", {dom['angle']:.2f} rad"
         cost = leg.get("expected_cost")
-        t.add_row(str(leg["index"]), pt(leg["start"]["center"]), pt(leg["goal"]["center"]),
-                  f"{leg['goal']['radius']:.3g}", shape, tab,
-                  "" if cost is None else f"{cost:.3f}")
-    c = console()
+        row = [str(leg["index"])] + ([] if narrow else [pt(leg["start"]["center"])]) + [
+            pt(leg["goal"]["center"]), f"{leg['goal']['radius']:.3g}", shape,
+            leg["table"]["id"]]
+        if kappa:
+            ratio = leg["table"].get("kappa_ratio")
+            row.append("" if ratio is None else f"{ratio:.2f}")
+        row.append("" if cost is None else f"{cost:.3f}")
+        t.add_row(*row)
     c.print(t)
     c.print(f"OMPL {result.ompl_seconds:.2f} s, domain fitting {result.fitting_seconds:.2f} s; "
             f"wrote {out}" + (f" and {plot}" if plot else ""))

@@ -116,21 +116,36 @@ def _row(ident, table, digest, path) -> dict:
 
 
 def _print_rows(rows, title) -> None:
-    from rich.table import Table as RichTable
+    """Print tables as rows; ids are never cut.
 
-    t = RichTable(title=title)
-    for col in ("id", "model", "shape", "κ", "grid", "error", "seconds", "size"):
-        t.add_column(col, justify="right" if col not in ("id", "model") else "left")
+    Narrow terminals drop the model (the id's prefix says it) and the seconds column
+    when no row has a time.
+    """
+    from navtool.cli.common import is_narrow, new_table
+
+    c = console()
+    narrow = is_narrow(c)
+    timed = any(r.get("seconds") is not None for r in rows)
+    cols = [col for col in ("id", "model", "shape", "κ", "grid", "error", "seconds", "size")
+            if not (narrow and (col == "model" or (col == "seconds" and not timed)))]
+    t = new_table(c, title)
+    for col in cols:
+        t.add_column(col, justify="right" if col not in ("id", "model") else "left",
+                     no_wrap=col == "id")
     for r in rows:
         shape = "×".join(f"{a:g}" for a in r["semi_axes"]) + f" p={r['exponent']:g}"
         err = r.get("error_estimate")
-        t.add_row(
-            r["id"], r["model"], shape, "" if r.get("kappa") is None else f"{r['kappa']:g}",
-            "×".join(map(str, r["grid"])), "" if err is None else f"{err:.1e}",
-            "" if r.get("seconds") is None else f"{r['seconds']:.2f}",
-            "" if r.get("bytes") is None else f"{r['bytes'] / 1e6:.2f} MB",
-        )
-    console().print(t)
+        size = "" if r.get("bytes") is None else f"{r['bytes'] / 1e6:.2f} MB"
+        values = {
+            "id": r["id"], "model": r["model"], "shape": shape,
+            "κ": "" if r.get("kappa") is None else f"{r['kappa']:g}",
+            "grid": "×".join(map(str, r["grid"])), "error": "" if err is None
+            else f"{err:.1e}",
+            "seconds": "" if r.get("seconds") is None else f"{r['seconds']:.2f}",
+            "size": size.replace(" MB", "M") if narrow else size,
+        }
+        t.add_row(*(values[col] for col in cols))
+    c.print(t)
 
 
 @tables.command("list")
@@ -173,12 +188,15 @@ def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) 
     if as_json:
         print_json(meta)
     else:
-        from rich.table import Table as RichTable
+        from navtool.cli.common import new_table
 
-        t = RichTable(title=f"table {tab.id}", show_header=False)
+        c = console()
+        t = new_table(c, f"table {tab.id}", show_header=False)
+        t.add_column("key", no_wrap=True, style="bold")
+        t.add_column("value", overflow="fold")
         for k in sorted(meta):
             t.add_row(k, str(meta[k]))
-        console().print(t)
+        c.print(t)
     if plot is not None:
         from navtool.io.pictures import draw_table
 
