@@ -68,7 +68,12 @@ def test_plan_at_80_columns(plans, tmp_path):
 def test_certify_at_80_columns(plans, tmp_path):
     out = run(80, "certify", plans["particle_1d"], "--paths", 64, "--no-grid", "-o",
               tmp_path / "c.json")
-    assert widest(out) <= 80 and "success [interval]" in out
+    assert widest(out) <= 80 and "exit/to" in out and "E[cost]" in out
     wide = run(160, "certify", plans["particle_1d"], "--paths", 64, "--no-grid", "-o",
                tmp_path / "c.json")
     assert "success (from arrivals)" in wide and "time q50 / q90 [s]" in wide
+    # the leg's row is whole on one line in both layouts
+    for text in (out, wide):
+        row = next(line for line in text.splitlines()
+                   if line.replace("│", " ").split()[:1] == ["1"])
+        assert row.count("[") == 1 and row.count("]") == 1
