@@ -10,12 +10,12 @@ interrupted by SIGINT/SIGTERM (the finished blocks are kept in a checkpoint that
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import click
 
 from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.options import json_option, plot_option, tables_option
 
 __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
 
@@ -70,95 +70,61 @@ def _step(ctx, param, value):
 @click.option("--resume", "resume", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Continue the run of this certificate or checkpoint.")
 @click.option("--timings", is_flag=True, help="Record wall-clock seconds in the certificate.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Draw sample paths over the plan and input histories to this image.")
-@click.option("--json", "as_json", is_flag=True, help="Print the certificate as JSON.")
-@click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=None, help="Catalog folder (default: the shipped tables/).")
+@plot_option("Draw sample paths over the plan and input histories to this image.")
+@json_option("Print the certificate as JSON.")
+@tables_option()
 @click.pass_context
 def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path | None,
             require: float | None, confidence: float, workers: int | None, dt: float | None,
             grid: bool, grid_cells: int, composable: bool, resume: Path | None,
             timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None) -> None:
     """Certify PLAN (plan.json) by simulating the bounded-input closed loop."""
-    from navtool.core.certification import certify as run_certify
-    from navtool.core.closed_loop import closed_loop_table
-    from navtool.io.certificate_file import (
-        certificate_json,
-        checkpoint_path,
-        read_resume_state,
-        write_certificate,
-    )
-    from navtool.io.plan_file import load_placed_legs, plan_sha256
+    import navtool
+    from navtool.api import resume_settings
+    from navtool.io.certificate_file import checkpoint_path
 
-    plan_dict, model, rate, legs = load_placed_legs(plan, tables_dir)
-    sha = plan_sha256(plan)
-    state = None
+    the_plan = navtool.Plan.from_file(plan)
     if resume is not None:
-        prev, state = read_resume_state(resume, len(legs), sha)
-        opts = state.options
-        stored = {"seed": opts["seed"], "confidence": opts["confidence"],
-                  "require": opts["required"], "dt": opts["dt"],
-                  "composable": opts["composable"]}
+        stored = resume_settings(resume, the_plan, tables_dir)
         for name in _RESUMED:
             given = ctx.get_parameter_source(name) != click.core.ParameterSource.DEFAULT
             if given and ctx.params[name] != stored[name]:
                 raise click.BadParameter(
                     f"the run to resume used {stored[name]!r}; a resumed run keeps its "
                     "options", param_hint=f"--{name}")
-        seed, confidence, require = stored["seed"], stored["confidence"], stored["require"]
-        dt, composable = stored["dt"], stored["composable"]
+        seed = stored["seed"]
         if ctx.get_parameter_source("paths") == click.core.ParameterSource.DEFAULT:
-            paths = int(prev["settings"]["paths_budget"])
+            paths = stored["paths"]
         if output is None:
-            output = Path(prev.get("output") or resume)
+            output = Path(stored["output"] or resume)
     out = output or Path(plan.name.removesuffix(".json").removesuffix(".plan")
                          + ".certificate.json")
-    closed = None
-    grid_seconds = [0.0]
-    if grid:
-        def closed(placed):
-            t0 = time.perf_counter()
-            try:
-                return closed_loop_table(placed, cells=grid_cells)
-            finally:
-                grid_seconds[0] += time.perf_counter() - t0
-
     show = not quiet() and not as_json
-    t_start = time.perf_counter()
+    cp = checkpoint_path(out)
     try:
         with progress_bar("sampling paths", paths, enabled=show) as update:
-            cert = run_certify(legs, plan_dict["start"], control_rate=rate, paths=paths,
-                               seed=seed, confidence=confidence, require=require,
-                               workers=workers, closed_loop_grid=closed, dt=dt,
-                               composable=composable, resume=state,
-                               window=max(2, workers or 2),
-                               progress=lambda done, total: update(done, total))
-    except BaseException as exc:  # noqa: B036 — keep the finished blocks, then re-raise
-        partial = getattr(exc, "partial_certificate", None)
-        if partial is None:
+            cert = navtool.certify(the_plan, paths=paths, seed=seed, confidence=confidence,
+                                   require=require, workers=workers, dt=dt, grid=grid,
+                                   grid_cells=grid_cells, composable=composable,
+                                   resume=resume, checkpoint=cp, output=out,
+                                   timings=timings, tables=tables_dir,
+                                   progress=lambda done, total: update(done, total))
+    except BaseException as exc:  # noqa: B036 — say where the finished blocks are
+        if getattr(exc, "checkpoint", None) is None:
             raise
-        cp = checkpoint_path(out)
-        write_certificate(certificate_json(partial, plan_file=plan, plan_sha256=sha,
-                                           plan=plan_dict, status="interrupted",
-                                           output=out), cp)
-        note = (f"{partial.paths} end-to-end paths kept in {cp}; continue with "
-                f"`navtool certify {plan} --resume {cp}`")
+        note = (f"{exc.partial_paths} end-to-end paths kept in {exc.checkpoint}; continue "
+                f"with `navtool certify {plan} --resume {exc.checkpoint}`")
         if hasattr(exc, "exit_code"):
             exc.note = note
             raise
         click.echo(f"navtool: interrupted; {note}", err=True)
         sys.exit(130)
-    seconds = time.perf_counter() - t_start
-    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0]}
-              if timings else None)
-    doc = certificate_json(cert, plan_file=plan, plan_sha256=sha, plan=plan_dict,
-                           timings=timing)
-    write_certificate(doc, out)
-    if resume is not None and resume != out and resume == checkpoint_path(out):
+    cert.save(out)
+    if resume is not None and resume != out and resume == cp:
         resume.unlink(missing_ok=True)  # the checkpoint is now the certificate
     if plot is not None:
-        _plot(plan_dict, doc, legs, rate, seed, plot, dt)
+        cert.draw(plot, the_plan, tables=tables_dir)
+    doc = cert.data
     if as_json:
         print_json(doc)
     elif not quiet():
@@ -166,32 +132,9 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
     decision = doc["mission"]["decision"]
     if decision == "FAIL":
         sys.exit(EXIT_FAIL)
-    if require is not None and decision != "PASS":
+    if (require if resume is None else stored["require"]) is not None and \
+            decision != "PASS":
         sys.exit(EXIT_UNDECIDED)
-
-
-def _plot(plan_dict, doc, legs, rate, seed, path, dt) -> None:
-    """Re-simulate a few recorded paths (same seed) and draw them."""
-    import numpy as np
-
-    from navtool.core.simulate import simulate
-    from navtool.io.pictures import draw_certificate
-
-    x0 = np.asarray(plan_dict["start"], dtype=float)
-    res = simulate(legs, np.repeat(x0[None], 16, axis=0), control_rate=rate, seed=seed,
-                   record=16, dt=dt)
-    trajs = [tr.states for tr in res.trajectories]
-    inputs = [(tr.t, tr.inputs) for tr in res.trajectories]
-    free = None
-    if len(plan_dict["start"]) >= 2:
-        try:
-            from navtool.io.mission import load_mission
-
-            free = getattr(load_mission(plan_dict["mission"]["file"]).free_space(),
-                           "geometry", None)
-        except Exception:  # the mission file may have moved: draw without obstacles
-            free = None
-    draw_certificate(plan_dict, doc, path, free, trajs, inputs)
 
 
 def _fmt(x, spec=".4f") -> str:

@@ -13,51 +13,14 @@ uint16 storage adds to the input.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import click
 
+from navtool.cli.options import json_option, tables_option
+from navtool.io.output_dir import write_directory_atomically  # re-exported
+
 __all__ = ["export_firmware", "write_directory_atomically"]
-
-
-def write_directory_atomically(files: dict[str, str], output: Path) -> None:
-    """Write ``files`` into ``output`` so that no file is ever half written.
-
-    Raises
-    ------
-    navtool.errors.InputError
-        ``output`` exists and is not a directory, or cannot be written.
-    """
-    from navtool.errors import InputError
-
-    output = Path(output)
-    if output.exists() and not output.is_dir():
-        raise InputError("exists and is not a directory", file=str(output))
-    parent = output.parent if output.parent != Path("") else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=parent))
-    except OSError as exc:
-        raise InputError(f"cannot write here ({exc.strerror})", file=str(output)) from None
-    try:
-        for name, text in files.items():
-            path = staging / name
-            with open(path, "w", encoding="ascii", newline="\n") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-        if not output.exists():
-            os.rename(staging, output)
-            return
-        for name in files:
-            os.replace(staging / name, output / name)
-    except OSError as exc:
-        raise InputError(f"cannot write ({exc.strerror})", file=str(output)) from None
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
 
 
 @click.command("export-firmware")
@@ -66,32 +29,26 @@ def write_directory_atomically(files: dict[str, str], output: Path) -> None:
               help="Folder for navtool_controller.h/.c and README.md (created).")
 @click.option("--quantize", type=click.Choice(["u16"]), default=None,
               help="Store control fields as uint16 with a per-field scale and offset.")
-@click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON.")
+@json_option("Print the figures as JSON.")
 @click.option("--no-measure", is_flag=True,
               help="Do not compile to measure code size and time per step.")
+@tables_option()
 def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: bool,
-                    no_measure: bool) -> None:
+                    no_measure: bool, tables_dir: Path | None) -> None:
     """Write the controller of PLAN as C99 (no heap, no I/O, tables in flash)."""
-    from navtool.firmware.figures import firmware_figures
-    from navtool.firmware.generate import generate_firmware
-    from navtool.io.plan_file import load_placed_legs, plan_sha256
+    import navtool
 
-    plan_data, _model, rate, legs = load_placed_legs(plan)
-    mission = plan_data.get("mission", {})
-    name = mission.get("name") if isinstance(mission, dict) else None
-    note = f"plan {plan.name}, sha256 {plan_sha256(plan)[:16]}"
-    files = generate_firmware(legs, control_rate=rate, quantize=quantize,
-                              mission_name=str(name or plan.stem), source_note=note)
-    write_directory_atomically(files, output)
-    fig = firmware_figures(legs, files, quantize, measure=not no_measure)
-    fig["output"] = str(output)
-    fig["files"] = sorted(files)
+    fig = navtool.export_firmware(navtool.Plan.from_file(plan), output, quantize=quantize,
+                                  measure=not no_measure, tables=tables_dir)
     if as_json:
         from navtool.cli.common import print_json
 
         print_json(fig)
         return
-    _print_figures(fig)
+    from navtool.cli.common import quiet
+
+    if not quiet():
+        _print_figures(fig)
 
 
 def _print_figures(fig: dict) -> None:

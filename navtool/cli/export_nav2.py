@@ -11,6 +11,8 @@ from pathlib import Path
 
 import click
 
+from navtool.cli.options import json_option
+
 __all__ = ["export_nav2"]
 
 
@@ -22,28 +24,20 @@ __all__ = ["export_nav2"]
               default=None, help="The plan's mission file (default: the one the plan names).")
 @click.option("--resolution", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Mask cell side [m] for a mission without a map (default 0.05).")
-@click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
+@json_option("Print what was written as JSON.")
 def export_nav2(plan: Path, output: Path, mission_file: Path | None,
                 resolution: float | None, as_json: bool) -> None:
     """Write PLAN's waypoints, path and keepout mask as Nav2 files."""
+    import navtool
     from navtool.cli.common import console, print_json, quiet
-    from navtool.io.nav2_export import find_mission, nav2_files
-    from navtool.io.output_dir import write_directory_atomically
-    from navtool.io.plan_file import read_plan
 
-    plan_dict = read_plan(plan)
-    mission = find_mission(plan_dict, plan, mission_file)
-    files, grid, lethal = nav2_files(plan_dict, mission, resolution)
-    write_directory_atomically(files, output)
-    summary = {"output": str(output), "files": list(files), "waypoints":
-               len(plan_dict["waypoints"]) - 1, "mask": {
-                   "cols": grid.cols, "rows": grid.rows, "resolution": grid.resolution,
-                   "origin": list(grid.origin), "free_cells": int((~lethal).sum()),
-                   "map": mission.occupancy is not None}}
+    summary = navtool.export_nav2(navtool.Plan.from_file(plan), output,
+                                  mission=mission_file, resolution=resolution)
     if as_json:
         print_json(summary)
     elif not quiet():
         m = summary["mask"]
-        console().print(f"wrote {len(files)} files to {output}: {summary['waypoints']} "
-                        f"waypoints, keepout mask {m['cols']}×{m['rows']} at "
-                        f"{m['resolution']:g} m ({m['free_cells']:,} free cells)")
+        console().print(f"wrote {len(summary['files'])} files to {output}: "
+                        f"{summary['waypoints']} waypoints, keepout mask "
+                        f"{m['cols']}×{m['rows']} at {m['resolution']:g} m "
+                        f"({m['free_cells']:,} free cells)", markup=False, highlight=False)

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, quiet
+from navtool.cli.options import json_option, plot_option, tables_option
 
 __all__ = ["plan"]
 
@@ -16,42 +17,28 @@ __all__ = ["plan"]
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to write plan.json (default: MISSION's name with .plan.json, "
                    "in the current folder).")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Draw obstacles, path, waypoints, goal sets and domains to this image.")
-@click.option("--json", "as_json", is_flag=True, help="Print the plan as JSON on stdout.")
-@click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=None, help="Catalog folder (default: the shipped tables/).")
+@plot_option("Draw obstacles, path, waypoints, goal sets and domains to this image.")
+@json_option("Print the plan as JSON on stdout.")
+@tables_option()
 def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
          tables_dir: Path | None) -> None:
     """Plan MISSION (a navtool.mission/1 TOML file)."""
-    from navtool.io.catalog_file import Catalog
-    from navtool.io.mission import load_mission
-    from navtool.io.plan_file import write_plan
-    from navtool.planning import plan_mission
+    import navtool
 
-    m = load_mission(mission)
-    catalog = Catalog.open(tables_dir)
-    from navtool.errors import GeometryError, PlanningError
-
+    m = navtool.load_mission(mission)
     show = not quiet() and not as_json
-    try:
-        if show:
-            with err_console().status("planning …") as status:
-                result = plan_mission(m, catalog,
-                                      progress=lambda msg: status.update(msg + " …"))
-        else:
-            result = plan_mission(m, catalog)
-    except (PlanningError, GeometryError) as exc:
-        # like every other failure, say which mission it is about
-        raise type(exc)(f"{mission}: {exc}") from None
+    if show:
+        with err_console().status("planning …") as status:
+            result = navtool.plan(m, tables=tables_dir,
+                                  progress=lambda msg: status.update(msg + " …"))
+    else:
+        result = navtool.plan(m, tables=tables_dir)
     out = output or Path(mission.stem + ".plan.json")
-    write_plan(result.plan, out)
+    result.save(out)
     if plot is not None:
-        from navtool.io.pictures import draw_plan
-
-        draw_plan(result.plan, plot, result.free_geometry)
+        result.draw(plot)
     if as_json:
-        print_json(result.plan)
+        print_json(result.data)
         return
     if quiet():
         return
@@ -66,7 +53,7 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
     """
     from navtool.cli.common import is_narrow, new_table
 
-    p = result.plan
+    p = result.data
     c = console()
     narrow = is_narrow(c)
     t = new_table(c, f"{p['mission']['name'] or p['mission']['file']}: {len(p['legs'])} legs")

@@ -391,13 +391,16 @@ _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | Path, *, text: str | bytes | None = None) -> Mission:
     """Read and validate a mission file.
 
     Parameters
     ----------
     path
         A ``navtool.mission/1`` TOML file.
+    text
+        The file's content, when the mission is held in memory (``path`` then only
+        names it in messages and anchors relative map paths).
 
     Returns
     -------
@@ -414,7 +417,8 @@ def load_mission(path: str | Path) -> Mission:
     """
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        raw = path.read_bytes() if text is None else (
+            text.encode("utf-8") if isinstance(text, str) else bytes(text))
     except OSError as exc:
         raise InputError(f"cannot read mission file: {exc.strerror or exc}",
                          file=str(path)) from exc

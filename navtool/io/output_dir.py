@@ -37,7 +37,7 @@ def write_directory_atomically(files: Mapping[str, str | bytes], output: str | P
     """
     output = Path(output)
     if output.exists() and not output.is_dir():
-        raise InputError("exists and is not a folder", file=str(output))
+        raise InputError("exists and is not a directory", file=str(output))
     for name in files:
         if Path(name).name != name or name in ("", ".", ".."):
             raise ValueError(f"not a plain file name: {name!r}")

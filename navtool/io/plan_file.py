@@ -28,6 +28,7 @@ __all__ = [
     "vehicle_from_json",
     "transform_from_json",
     "load_placed_legs",
+    "place_legs",
     "plan_sha256",
 ]
 
@@ -202,10 +203,22 @@ def load_placed_legs(plan_path: str | Path, tables_dir: str | Path | None = None
         :class:`~navtool.core.tables.PlacedTable` per leg, in mission order. Each
         placed domain and goal set is checked against the plan's own numbers.
     """
-    from navtool.io.catalog_file import Catalog
-
     path = Path(plan_path)
     plan = read_plan(path)
+    model, rate, placed = place_legs(plan, tables_dir, source=path)
+    return plan, model, rate, placed
+
+
+def place_legs(plan: dict, tables_dir: str | Path | None = None,
+               source: str | Path | None = None):
+    """Place the tables of a validated plan dict on its legs.
+
+    Returns ``(model, control_rate, legs)`` as :func:`load_placed_legs`; ``source``
+    names the plan in messages.
+    """
+    from navtool.io.catalog_file import Catalog
+
+    path = Path(source) if source is not None else Path("<plan>")
     reader = _Reader(path)
     model, rate = vehicle_from_json(plan["vehicle"], reader)
     catalog = Catalog.open(tables_dir)
@@ -228,5 +241,5 @@ def load_placed_legs(plan_path: str | Path, tables_dir: str | Path | None = None
                 and math.isclose(r, leg["goal"]["radius"], rel_tol=1e-9)):
             raise reader.fail(f"{where}.goal", "does not match the placed table's goal set")
         placed.append(pt)
-    return plan, model, rate, placed
+    return model, rate, placed
 
