@@ -11,14 +11,12 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.options import json_option, plot_option, tables_option
 from navtool.errors import InputError
 
 __all__ = ["tables"]
 
-_tables_option = click.option(
-    "--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-    help="Catalog folder (default: $NAVTOOL_TABLES or the shipped tables/).",
-)
+_tables_option = tables_option()
 
 
 @click.group()
@@ -43,7 +41,7 @@ def _resolve_table(ref: str, tables_dir: Path | None):
               help="Output .npz for --spec.")
 @click.option("--only", default=None, help="Rebuild only catalog ids matching this glob.")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print what was built as JSON.")
+@json_option("Print what was built as JSON.")
 def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: Path | None,
           as_json: bool) -> None:
     """Regenerate the shipped catalog deterministically, or solve one --spec leg."""
@@ -150,7 +148,7 @@ def _print_rows(rows, title) -> None:
 
 @tables.command("list")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print the catalog as JSON.")
+@json_option("Print the catalog as JSON.")
 def list_tables(tables_dir: Path | None, as_json: bool) -> None:
     """List the tables of the catalog."""
     from navtool.io.catalog_file import Catalog
@@ -178,9 +176,8 @@ def list_tables(tables_dir: Path | None, as_json: bool) -> None:
 @tables.command("show")
 @click.argument("table")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print the metadata as JSON.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Draw g and the control field to this image file.")
+@json_option("Print the metadata as JSON.")
+@plot_option("Draw g and the control field to this image file.")
 def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) -> None:
     """Show a table's metadata (TABLE: a catalog id or a .npz path)."""
     tab = _resolve_table(table, tables_dir)
@@ -212,7 +209,7 @@ def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) 
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the CSV here (default: stdout).")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of CSV.")
+@json_option("Print JSON instead of CSV.")
 def evaluate(table: str, points: Path, output: Path | None, tables_dir: Path | None,
              as_json: bool) -> None:
     """Evaluate g and ∇log g of a table at canonical points."""
