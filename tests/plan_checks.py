@@ -37,8 +37,10 @@ What is checked (paper §II–III: D_i ⊂ P, G_{i−1} ∪ G_i ⊂ D_i, eq. 13)
 * **Tables.** Every leg's table id is in the catalog with the sha256 the plan records,
   and :func:`navtool.io.plan_file.load_placed_legs` (which re-hashes the arrays)
   places each table onto exactly the plan's domain and goal set (relative 1e−9); the
-  recorded ``expected_cost`` is −log g of the placed table at the leg's start waypoint
-  (car: heading along the leg), relative 1e−9.
+  recorded ``expected_cost`` is −log g_δ of the leg's law at its start waypoint (car:
+  heading along the leg), relative 1e−9. The law's table solves the margin-shrunk
+  domain: in world units its semi-axes are ℓa_k − δ_i, its goal ball is the leg's,
+  λ_i = ℓ/ℓ_δ, and 0 ≤ δ_i ≤ the plan's margin.
 
 1-D plans are checked exactly with interval arithmetic: (c − a, c + a) ⊂ [lo + c, hi − c]
 and disjoint from every (a_o − c, b_o + c); [q − r, q + r] ⊂ (c − a, c + a). 3-D plans
@@ -185,6 +187,9 @@ class _Obstacles2D:
                 raise ValueError(f"unexpected 2-D obstacle {o.kind!r}")
         if mission.occupancy is not None:
             polys.extend(_cell_runs(mission.occupancy, mission.unknown_is_occupied))
+        if getattr(mission, "vector_map", None) is not None:  # GeoJSON polygons
+            blocked = mission.vector_map.obstacle_geometry(mission.boundary)
+            polys.extend(shapely.get_parts(blocked).tolist())
         verts = [np.asarray(shapely.get_coordinates(p)) for p in polys]
         return cls(
             clearance=float(mission.clearance),
@@ -430,12 +435,27 @@ def _check_tables(plan: dict, rep: CheckReport, tables_dir) -> None:
         q0 = np.asarray(leg["start"]["center"], dtype=float)
         if pt.table.leg.model == "dubins":  # the car starts facing along the leg
             q0 = np.append(q0, pt.transform.angle)
-        g0 = float(pt.success(q0[None])[0])
+        law = leg["law"]
+        if not 0.0 <= law["margin"] <= plan["law"]["margin"] * (1 + 1e-12):
+            bad(f"legs[{i}].law.margin = {law['margin']} outside [0, plan margin]")
+        if law["table"] is not None:
+            lt = pt.law.leg
+            ell_law = pt.transform.scale / pt.law_scale
+            world_axes = np.asarray(lt.semi_axes) * ell_law
+            want_axes = np.asarray(dom.semi_axes) - law["margin"]
+            goal_world = pt.transform.offset + ell_law * (
+                pt.transform.matrix @ np.asarray(lt.goal_center))
+            gc0, gr0 = pt.goal()
+            if not (np.allclose(world_axes, want_axes, rtol=1e-9, atol=1e-12 * scale)
+                    and np.allclose(goal_world, gc0, rtol=0, atol=1e-9 * scale)
+                    and math.isclose(lt.goal_radius * ell_law, gr0, rel_tol=1e-9)):
+                bad(f"legs[{i}]: the law table is not the margin-shrunk domain")
+        g0 = float(pt.law_success(q0[None])[0])
         want_cost = -math.log(g0) if g0 > 0 else None
         if not ((cost is None and want_cost is None) or (
                 cost is not None and want_cost is not None
                 and math.isclose(cost, want_cost, rel_tol=1e-9, abs_tol=1e-12))):
-            bad(f"legs[{i}].expected_cost = {cost} but −log g at the start waypoint is "
+            bad(f"legs[{i}].expected_cost = {cost} but −log g_δ at the start waypoint is "
                 f"{want_cost}")
         gc, gr = pt.goal()
         if not (np.allclose(gc, leg["goal"]["center"], rtol=0, atol=1e-9 * scale)

@@ -11,14 +11,12 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.options import json_option, plot_option, tables_option
 from navtool.errors import InputError
 
 __all__ = ["tables"]
 
-_tables_option = click.option(
-    "--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-    help="Catalog folder (default: $NAVTOOL_TABLES or the shipped tables/).",
-)
+_tables_option = tables_option()
 
 
 @click.group()
@@ -43,7 +41,7 @@ def _resolve_table(ref: str, tables_dir: Path | None):
               help="Output .npz for --spec.")
 @click.option("--only", default=None, help="Rebuild only catalog ids matching this glob.")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print what was built as JSON.")
+@json_option("Print what was built as JSON.")
 def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: Path | None,
           as_json: bool) -> None:
     """Regenerate the shipped catalog deterministically, or solve one --spec leg."""
@@ -116,26 +114,41 @@ def _row(ident, table, digest, path) -> dict:
 
 
 def _print_rows(rows, title) -> None:
-    from rich.table import Table as RichTable
+    """Print tables as rows; ids are never cut.
 
-    t = RichTable(title=title)
-    for col in ("id", "model", "shape", "κ", "grid", "error", "seconds", "size"):
-        t.add_column(col, justify="right" if col not in ("id", "model") else "left")
+    Narrow terminals drop the model (the id's prefix says it) and the seconds column
+    when no row has a time.
+    """
+    from navtool.cli.common import is_narrow, new_table
+
+    c = console()
+    narrow = is_narrow(c)
+    timed = any(r.get("seconds") is not None for r in rows)
+    cols = [col for col in ("id", "model", "shape", "κ", "grid", "error", "seconds", "size")
+            if not (narrow and (col == "model" or (col == "seconds" and not timed)))]
+    t = new_table(c, title)
+    for col in cols:
+        t.add_column(col, justify="right" if col not in ("id", "model") else "left",
+                     no_wrap=col == "id")
     for r in rows:
         shape = "×".join(f"{a:g}" for a in r["semi_axes"]) + f" p={r['exponent']:g}"
         err = r.get("error_estimate")
-        t.add_row(
-            r["id"], r["model"], shape, "" if r.get("kappa") is None else f"{r['kappa']:g}",
-            "×".join(map(str, r["grid"])), "" if err is None else f"{err:.1e}",
-            "" if r.get("seconds") is None else f"{r['seconds']:.2f}",
-            "" if r.get("bytes") is None else f"{r['bytes'] / 1e6:.2f} MB",
-        )
-    console().print(t)
+        size = "" if r.get("bytes") is None else f"{r['bytes'] / 1e6:.2f} MB"
+        values = {
+            "id": r["id"], "model": r["model"], "shape": shape,
+            "κ": "" if r.get("kappa") is None else f"{r['kappa']:g}",
+            "grid": "×".join(map(str, r["grid"])), "error": "" if err is None
+            else f"{err:.1e}",
+            "seconds": "" if r.get("seconds") is None else f"{r['seconds']:.2f}",
+            "size": size.replace(" MB", "M") if narrow else size,
+        }
+        t.add_row(*(values[col] for col in cols))
+    c.print(t)
 
 
 @tables.command("list")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print the catalog as JSON.")
+@json_option("Print the catalog as JSON.")
 def list_tables(tables_dir: Path | None, as_json: bool) -> None:
     """List the tables of the catalog."""
     from navtool.io.catalog_file import Catalog
@@ -163,9 +176,8 @@ def list_tables(tables_dir: Path | None, as_json: bool) -> None:
 @tables.command("show")
 @click.argument("table")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print the metadata as JSON.")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Draw g and the control field to this image file.")
+@json_option("Print the metadata as JSON.")
+@plot_option("Draw g and the control field to this image file.")
 def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) -> None:
     """Show a table's metadata (TABLE: a catalog id or a .npz path)."""
     tab = _resolve_table(table, tables_dir)
@@ -173,12 +185,15 @@ def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) 
     if as_json:
         print_json(meta)
     else:
-        from rich.table import Table as RichTable
+        from navtool.cli.common import new_table
 
-        t = RichTable(title=f"table {tab.id}", show_header=False)
+        c = console()
+        t = new_table(c, f"table {tab.id}", show_header=False)
+        t.add_column("key", no_wrap=True, style="bold")
+        t.add_column("value", overflow="fold")
         for k in sorted(meta):
             t.add_row(k, str(meta[k]))
-        console().print(t)
+        c.print(t)
     if plot is not None:
         from navtool.io.pictures import draw_table
 
@@ -194,7 +209,7 @@ def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) 
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the CSV here (default: stdout).")
 @_tables_option
-@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of CSV.")
+@json_option("Print JSON instead of CSV.")
 def evaluate(table: str, points: Path, output: Path | None, tables_dir: Path | None,
              as_json: bool) -> None:
     """Evaluate g and ∇log g of a table at canonical points."""
