@@ -145,6 +145,11 @@ class Plan:
         pictures.
     ompl_seconds, fitting_seconds
         Time spent in OMPL and in domain fitting (plans made in this process).
+    certificate
+        With ``plan(..., require=P)``: the certificate of the plan's last round.
+    requirement
+        With ``plan(..., require=P)``: ``{required, confidence, decision, rounds,
+        infeasible}`` (docs/law.md, "plan --require").
 
     Examples
     --------
@@ -162,6 +167,8 @@ class Plan:
     free_geometry: Any = None
     ompl_seconds: float | None = None
     fitting_seconds: float | None = None
+    certificate: Certificate | None = None
+    requirement: dict | None = None
     _raw: bytes | None = field(default=None, repr=False)
 
     @classmethod
@@ -383,8 +390,11 @@ def _as_plan(plan: Plan | PathLike) -> Plan:
 
 
 def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
-         progress: Callable[[str], None] | None = None) -> Plan:
-    """Plan a mission: OMPL waypoints, the maximal domain and a table per leg.
+         progress: Callable[[str], None] | None = None, require: float | None = None,
+         confidence: float = 0.95, paths: int = 4096, seed: int = 1, rounds: int = 4,
+         workers: int | None = None, output: PathLike | None = None,
+         sample_progress: Callable[[int, int], None] | None = None) -> Plan:
+    """Plan a mission: OMPL waypoints, the maximal domain, a table and a law per leg.
 
     Parameters
     ----------
@@ -394,6 +404,19 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
         Catalog folder (default: ``$NAVTOOL_TABLES`` or the shipped ``tables/``).
     progress
         Called with a short message at each stage.
+    require
+        A required end-to-end success P: plan, certify, raise the margins of the legs
+        that lose paths, and repeat (at most ``rounds`` times) until P is certified
+        (docs/law.md). The plan's :attr:`Plan.certificate` and
+        :attr:`Plan.requirement` say how it went.
+    confidence
+        Overall confidence C of the verdict (each round is certified at 1 − (1 − C)/K).
+    paths, seed, rounds, workers
+        Budget and root seed of each round's certification, the most rounds K, threads.
+    output
+        Where the plan will be saved (recorded in the certificate).
+    sample_progress
+        ``callable(done, total)`` while a round samples paths.
 
     Returns
     -------
@@ -411,19 +434,41 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
     >>> p = navtool.plan("missions/particle_1d.toml")
     >>> p.legs[0]["table"]["id"]
     'si1-c0p5-e0p05'
+    >>> q = navtool.plan("missions/particle_1d.toml", require=0.9, paths=512)
+    >>> q.requirement["decision"], q.certificate.decision
+    ('PASS', 'PASS')
     """
     from navtool.errors import GeometryError, PlanningError
     from navtool.io.catalog_file import Catalog
-    from navtool.planning import plan_mission
+    from navtool.planning import plan_for_requirement, plan_mission
 
     m = _as_mission(mission)
     catalog = Catalog.open(tables)
     try:
-        result = plan_mission(m.spec, catalog, progress=progress)
+        if require is None:
+            result = plan_mission(m.spec, catalog, progress=progress)
+        else:
+            result = plan_for_requirement(m.spec, catalog, require, confidence, paths=paths,
+                                          seed=seed, rounds=rounds, tables_dir=tables,
+                                          workers=workers, progress=progress,
+                                          sample_progress=sample_progress)
     except (PlanningError, GeometryError) as exc:
         raise type(exc)(f"{m.source}: {exc}") from None
-    return Plan(result.plan, mission=m, free_geometry=result.free_geometry,
-                ompl_seconds=result.ompl_seconds, fitting_seconds=result.fitting_seconds)
+    out = Plan(result.plan, mission=m, free_geometry=result.free_geometry,
+               ompl_seconds=result.ompl_seconds, fitting_seconds=result.fitting_seconds)
+    if require is not None:
+        from navtool.io.certificate_file import certificate_json
+
+        doc = certificate_json(result.certificate, plan_file=output or "<memory>",
+                               plan_sha256=out.sha256, plan=out.data)
+        doc["selection"] = result.selection_json(confidence, rounds)
+        out.certificate = Certificate(doc)
+        out.requirement = {"required": require, "confidence": confidence,
+                           "decision": result.decision,
+                           "rounds": [r.to_json() for r in result.rounds],
+                           "infeasible": result.infeasible,
+                           "best_lower_bound": result.best_lower_bound}
+    return out
 
 
 def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,

@@ -1,15 +1,29 @@
-"""``navtool plan MISSION``: waypoints, maximal domains and tables → plan.json."""
+"""``navtool plan MISSION``: waypoints, maximal domains, tables and laws → plan.json.
+
+With ``--require P`` the plan is designed to be certified (docs/law.md): plan, certify,
+raise the margins of the legs that lose paths, repeat; plan.json and certificate.json
+are written and the exit code is certify's: 0 PASS, 1 error, 3 FAIL, 4 undecided.
+"""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, quiet
+from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
 from navtool.cli.options import json_option, plot_option, tables_option
 
 __all__ = ["plan"]
+
+
+def _probability(ctx, param, value):
+    if value is None:
+        return None
+    if not 0.0 < value < 1.0:
+        raise click.BadParameter("expected a probability strictly between 0 and 1")
+    return value
 
 
 @click.command()
@@ -20,29 +34,81 @@ __all__ = ["plan"]
 @plot_option("Draw obstacles, path, waypoints, goal sets and domains to this image.")
 @json_option("Print the plan as JSON on stdout.")
 @tables_option()
+@click.option("--require", type=float, default=None, callback=_probability,
+              help="Design the plan for this end-to-end success and certify it.")
+@click.option("--confidence", type=float, default=0.95, show_default=True,
+              callback=_probability, help="With --require: confidence of the verdict.")
+@click.option("--paths", type=click.IntRange(min=1, max=10**9), default=4096,
+              show_default=True, help="With --require: path budget of each round.")
+@click.option("--seed", type=click.IntRange(min=0, max=2**63 - 1), default=1,
+              show_default=True, help="With --require: root seed (round r: seed + r - 1).")
+@click.option("--rounds", type=click.IntRange(min=1, max=16), default=4, show_default=True,
+              help="With --require: most plan → certify → repair rounds.")
+@click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
+              help="With --require: simulation threads (results do not depend on it).")
+@click.option("--certificate", "cert_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="With --require: certificate.json to write (default: the "
+                                 "plan's name with .certificate.json).")
 def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
-         tables_dir: Path | None) -> None:
+         tables_dir: Path | None, require: float | None, confidence: float, paths: int,
+         seed: int, rounds: int, workers: int | None, cert_path: Path | None) -> None:
     """Plan MISSION (a navtool.mission/1 TOML file)."""
     import navtool
 
     m = navtool.load_mission(mission)
-    show = not quiet() and not as_json
-    if show:
-        with err_console().status("planning …") as status:
-            result = navtool.plan(m, tables=tables_dir,
-                                  progress=lambda msg: status.update(msg + " …"))
-    else:
-        result = navtool.plan(m, tables=tables_dir)
     out = output or Path(mission.stem + ".plan.json")
+    show = not quiet() and not as_json
+    if require is None:
+        if show:
+            with err_console().status("planning …") as status:
+                result = navtool.plan(m, tables=tables_dir,
+                                      progress=lambda msg: status.update(msg + " …"))
+        else:
+            result = navtool.plan(m, tables=tables_dir)
+    else:
+        con = err_console()
+
+        def say(msg: str) -> None:
+            if not quiet():
+                con.print(msg, markup=False, highlight=False)
+
+        with progress_bar("sampling paths", paths, enabled=show) as update:
+            result = navtool.plan(m, tables=tables_dir, require=require,
+                                  confidence=confidence, paths=paths, seed=seed,
+                                  rounds=rounds, workers=workers, output=out, progress=say,
+                                  sample_progress=lambda done, total: update(done, total))
     result.save(out)
+    cert_out = None
+    if require is not None:
+        cert_out = cert_path or out.with_name(out.name.removesuffix(".json")
+                                              .removesuffix(".plan") + ".certificate.json")
+        result.certificate.save(cert_out)
     if plot is not None:
         result.draw(plot)
     if as_json:
-        print_json(result.data)
-        return
-    if quiet():
-        return
-    _print_legs(result, out, plot)
+        print_json(result.data if require is None else
+                   {"plan": result.data, "certificate": result.certificate.data})
+    elif not quiet():
+        _print_legs(result, out, plot)
+        if require is not None:
+            _print_verdict(result, cert_out)
+    if require is not None:
+        req = result.requirement
+        if req["decision"] != "PASS":
+            click.echo(f"navtool: {req['infeasible']}", err=True)
+            sys.exit(3 if req["decision"] == "FAIL" else 4)
+
+
+def _print_verdict(result, cert_out: Path) -> None:
+    req = result.requirement
+    m = result.certificate.data["mission"]
+    style = {"PASS": "bold green", "FAIL": "bold red"}.get(req["decision"], "bold yellow")
+    c = console()
+    c.print(f"requirement P ≥ {req['required']:g}: [{style}]{req['decision']}[/] after "
+            f"{len(req['rounds'])} round(s); success ≥ {m['lower_bound']:.4f} at "
+            f"confidence {req['confidence']:g} overall ({m['paths']} paths in the last "
+            f"round)")
+    err_console().print(f"wrote {cert_out}", markup=False, highlight=False)
 
 
 def _print_legs(result, out: Path, plot: Path | None) -> None:

@@ -44,6 +44,18 @@ capped by what the leg admits (:func:`max_margin`); δ = 0 with no cap is the pa
 law. The car (heading noise only) takes no default margin here (0): its hold and bound
 act on the heading, see docs/car.md.
 
+The wall layer: at the grid nodes outside D_i^δ the law's table stores its control
+direction (extended from the inside, pointing inward) with magnitude
+:data:`WALL_PUSH_FACTOR` times the one that saturates the input (:func:`wall_push`,
+:func:`with_wall_push`), so from within the last cell inside ∂D_i^δ and in the whole
+margin the input is saturated and points inward, whatever the grid spacing (a larger
+factor would only coarsen the firmware's 16-bit storage of the field). The paper's law
+would need the field to grow like σ²/d down to the bound's scale σ²/B, i.e. a spacing
+finer than ~4σ²/B (two_disks leg 8, ℓ = 2.2 m, 4096 paths from one start: without the
+push 138 paths lost at 64 cells, 7 at 256, none at 512 with a mean cost of 3.07); with
+it no path was lost at 64, 128 or 256 cells, at mean costs 4.10, 3.42, 3.20.
+:func:`law_cells` picks h ≤ 8σ²/B_eff, at most 256 cells.
+
 Placement: the law's table solves the canonical leg of D_i^δ at scale
 ℓ_δ = ℓ(1 − δ/ℓ) (:func:`margin_leg`), so in the canonical frame of D_i the law reads
 it at λy with λ = ℓ/ℓ_δ (:class:`~navtool.core.tables.PlacedTable`).
@@ -58,14 +70,17 @@ from navtool.core.models import DubinsCar, SingleIntegrator, car_kappa
 from navtool.core.tables import CanonicalLeg
 
 __all__ = ["LawSpec", "default_margin", "hold_bound", "effective_bound", "margin_leg",
-           "max_margin", "law_cells"]
+           "max_margin", "law_cells", "with_wall_push", "wall_push", "WALL_PUSH_FACTOR"]
 
 #: The law's margin may take at most this share of the smallest world semi-axis.
 MAX_MARGIN_SHARE = 0.5
 #: ... and at most this share of the gap between the goal ball and the wall ahead of it.
 MAX_GOAL_GAP_SHARE = 0.8
 #: Grid cells a law table may use (along the leg axis), coarse to fine.
-LAW_CELLS = (64, 96, 128, 192, 256, 384, 512)
+LAW_CELLS = (64, 96, 128, 192, 256)
+#: The law's field at grid nodes outside D^δ is this many times the magnitude that
+#: saturates the input (:func:`wall_push`).
+WALL_PUSH_FACTOR = 4.0
 
 
 @dataclass(frozen=True)
@@ -144,18 +159,17 @@ def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
 
 
 def law_cells(leg: CanonicalLeg, scale: float, sigma: float, bound: float) -> int:
-    r"""Grid cells of a leg's law table: the wall layer resolved on the input's scale.
+    r"""Grid cells of a leg's law table: the saturation layer resolved to within 8×.
 
-    The control field next to ∂D^δ must reach the bound before the wall, which the
-    table's capped, extended field does when the world spacing h = 2ℓ_δ/cells is at
-    most 4σ²/B_eff (navtool/core/pde_integrator.py, ``CONTROL_CAP_CELLS``); measured
-    on two_disks leg 8 (ℓ = 2.2 m, 4σ²/B = 1 cm): success 0.966, 0.987, 0.998, 1.000
-    at 64, 128, 256, 512 cells. The smallest of :data:`LAW_CELLS` with h ≤ 4σ²/B_eff
-    (1-D: 256; 3-D: at most 64); ``bound`` is B_eff (``inf``: the coarsest).
+    With the wall push (module notes) any spacing is safe and a finer one only lowers
+    the energy spent next to ∂D^δ; h = 2ℓ_δ/cells ≤ 8σ²/B_eff (256 cells on two_disks
+    leg 8) cost 4 % more than a 512-cell table without the push there. The smallest of
+    :data:`LAW_CELLS` with h ≤ 8σ²/B_eff, at most 256 (1-D: 256; 3-D: at most 64);
+    ``bound`` is B_eff (``inf``: the coarsest).
     """
     if leg.dim == 1:
         return 256
-    target = 4.0 * sigma**2 / bound if math.isfinite(bound) else math.inf
+    target = 8.0 * sigma**2 / bound if math.isfinite(bound) else math.inf
     need = 2.0 * scale / max(target, 1e-300)
     top = 64 if leg.dim == 3 else LAW_CELLS[-1]
     for c in LAW_CELLS:
@@ -212,3 +226,43 @@ def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None
             raise ValueError("a car leg needs the model for its κ")
         new = replace(new, kappa=car_kappa(model.speed, model.sigma, scale * shrink))
     return new, 1.0 / shrink
+
+
+def wall_push(sigma: float, bound: float, law_length: float) -> float:
+    r"""Canonical magnitude of the law's field outside D^δ: 4× the saturating one.
+
+    The input is u = σ²λc/ℓ in world units with ℓ_δ = ℓ/λ the law table's scale, so it
+    saturates at B_eff when |c| ≥ B_eff ℓ_δ/σ²:
+
+    .. math:: P = 4\, B_{\mathrm{eff}}\, \ell_\delta / \sigma^2
+
+    with ``law_length`` = ℓ_δ (0, no push, when B_eff is infinite).
+    """
+    if not math.isfinite(bound):
+        return 0.0
+    return WALL_PUSH_FACTOR * bound * law_length / sigma**2
+
+
+def with_wall_push(table, magnitude: float):
+    """The law's table: control at nodes outside its domain scaled to ``magnitude``.
+
+    Keeps each exterior node's direction (the inward extension of ∇log g); nodes inside
+    D^δ (and in the goal) are unchanged; ``magnitude`` 0 leaves the table as it is, and
+    so does a car table (its field is a turn rate).
+    """
+    import numpy as np
+
+    from navtool.core.tables import Table
+
+    if table.leg.model == "dubins" or magnitude <= 0:
+        return table
+    d = table.leg.dim
+    pts = table.grid.nodes().reshape(-1, d)
+    outside = ~table.leg.domain().contains(pts)
+    c = table.control.reshape(d, -1).copy()
+    norm = np.sqrt(np.sum(c * c, axis=0))
+    scale = np.where(outside & (norm > 0), magnitude / np.maximum(norm, 1e-300), 1.0)
+    c *= scale
+    meta = dict(table.meta)
+    meta["wall_push"] = float(magnitude)
+    return Table(table.leg, table.grid, table.g, c.reshape(table.control.shape), meta)

@@ -227,6 +227,9 @@ def _law_from_json(law: dict, reader: _Reader, where: str) -> tuple[float, float
     sha = reader.get(table, "sha256", f"{where}.table", str)
     if len(sha) != 64 or any(ch not in "0123456789abcdef" for ch in sha):
         raise reader.fail(f"{where}.table.sha256", "expected 64 lowercase hex digits")
+    push = reader.number(table, "wall_push", f"{where}.table")
+    if push < 0:
+        raise reader.fail(f"{where}.table.wall_push", "expected a number >= 0")
     return margin, scale, table
 
 
@@ -241,7 +244,8 @@ def _law_table(spec: dict, reader: _Reader, where: str):
     except (KeyError, TypeError, ValueError) as exc:
         raise reader.fail(f"{where}.leg", f"not a canonical leg ({str(exc)[:80]})") from None
     try:
-        table, _ = solved_table(leg, spec["cells"], spec["heading_cells"], spec["sha256"])
+        table, _ = solved_table(leg, spec["cells"], spec["heading_cells"], spec["sha256"],
+                                wall_push=float(spec["wall_push"]))
     except TableError as exc:
         raise reader.fail(where, exc.detail) from None
     return table

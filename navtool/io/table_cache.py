@@ -47,13 +47,18 @@ def cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("navtool")) / "tables"
 
 
-def spec_key(leg: CanonicalLeg, cells: int, heading_cells: int = 0) -> str:
-    """sha256 of the spec: canonical JSON of the leg, the cells and the scheme."""
+def spec_key(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
+             wall_push: float = 0.0) -> str:
+    """sha256 of the spec: canonical JSON of the leg, the cells, the scheme, the wall push.
+
+    ``wall_push`` > 0 makes a law table (navtool.core.control.with_wall_push).
+    """
     from navtool.core import pde_car, pde_integrator
 
     scheme = pde_car.SCHEME if leg.model == "dubins" else pde_integrator.SCHEME
     spec = {"cache": CACHE_VERSION, "leg": leg.to_json(), "cells": int(cells),
-            "heading_cells": int(heading_cells), "scheme": scheme}
+            "heading_cells": int(heading_cells), "scheme": scheme,
+            "wall_push": float(wall_push)}
     text = json.dumps(spec, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
@@ -65,7 +70,8 @@ def _as_stored(table: Table) -> Table:
     return Table(table.leg, table.grid, g, c, table.meta)
 
 
-def solve_spec(leg: CanonicalLeg, cells: int, heading_cells: int = 0) -> Table:
+def solve_spec(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
+               wall_push: float = 0.0) -> Table:
     """Solve a spec with the project's solvers (no cache); values rounded as stored."""
     if leg.model == "dubins":
         from navtool.core.pde_car import solve_car
@@ -75,20 +81,26 @@ def solve_spec(leg: CanonicalLeg, cells: int, heading_cells: int = 0) -> Table:
         from navtool.core.pde_integrator import solve_integrator
 
         table = solve_integrator(leg, int(cells), error_estimate=False)
-    key = spec_key(leg, cells, heading_cells)
+    if wall_push > 0:
+        from navtool.core.control import with_wall_push
+
+        table = with_wall_push(table, wall_push)
+    key = spec_key(leg, cells, heading_cells, wall_push)
     meta = {k: v for k, v in table.meta.items() if "seconds" not in k}
-    meta.update({"id": f"solved-{key[:16]}", "spec_key": key})
+    meta.update({"id": f"{'law' if wall_push > 0 else 'solved'}-{key[:16]}",
+                 "spec_key": key})
     return _as_stored(Table(table.leg, table.grid, table.g, table.control, meta))
 
 
 def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
-                 expected_sha256: str | None = None) -> tuple[Table, bool]:
+                 expected_sha256: str | None = None, wall_push: float = 0.0
+                 ) -> tuple[Table, bool]:
     """The table of a spec, from the cache or solved now (and then cached).
 
     Parameters
     ----------
-    leg, cells, heading_cells
-        The spec.
+    leg, cells, heading_cells, wall_push
+        The spec (:func:`spec_key`).
     expected_sha256
         If given (from a plan), the table's array hash must equal it.
 
@@ -103,7 +115,7 @@ def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
         The solved or cached table does not have ``expected_sha256`` (another solver
         version or machine gave other numbers).
     """
-    key = spec_key(leg, cells, heading_cells)
+    key = spec_key(leg, cells, heading_cells, wall_push)
     path = cache_dir() / f"{key}.npz"
     table = None
     hit = False
@@ -120,7 +132,7 @@ def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
             log.warning("ignoring a broken cached table (%s)", exc)
             table = None
     if table is None:
-        table = solve_spec(leg, cells, heading_cells)
+        table = solve_spec(leg, cells, heading_cells, wall_push)
         try:
             save_table(table, path)
             log.info("solved and cached table %s", key[:16])

@@ -30,14 +30,16 @@ from navtool.core.control import (
     law_cells,
     margin_leg,
     max_margin,
+    wall_push,
 )
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 
-__all__ = ["PlanResult", "plan_mission", "law_spec", "leg_laws"]
+__all__ = ["PlanResult", "Fitted", "plan_mission", "route_and_fit", "assemble_plan", "law_spec",
+           "leg_laws", "start_margin"]
 
-_log = logging.getLogger(__name__)
+_log = logging.getLogger("navtool.planning")
 
 
 @dataclass
@@ -64,11 +66,13 @@ def law_spec(mission) -> LawSpec:
                    "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)")
 
 
-def leg_laws(placements, model, spec: LawSpec, workers: int = 2) -> list[dict]:
+def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
+             margins: list[float] | None = None) -> list[dict]:
     """Per leg: its margin δ_i = min(δ, what the leg admits), law table and lookup scale.
 
-    ``placements`` are (canonical leg, Similarity) pairs. Law tables come from the table
-    cache or are solved now (:mod:`navtool.io.table_cache`), ``workers`` at a time.
+    ``placements`` are (canonical leg, Similarity) pairs; ``margins`` (one per leg)
+    replaces δ leg by leg. Law tables come from the table cache or are solved now
+    (:mod:`navtool.io.table_cache`), ``workers`` at a time.
     Returns dicts with ``margin``, ``scale`` (λ), ``table`` (a Table or None for δ = 0),
     ``spec`` (the law leg, cells) and ``cache_hit``.
     """
@@ -77,31 +81,35 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2) -> list[dict]:
     from navtool.io.table_cache import solved_table
 
     jobs = []
-    for leg, tr in placements:
-        margin = min(spec.margin, max_margin(leg, tr.scale))
+    for k, (leg, tr) in enumerate(placements):
+        want = spec.margin if margins is None else float(margins[k])
+        margin = min(want, max_margin(leg, tr.scale))
         if margin <= 0.0:
-            jobs.append((0.0, None, 1.0, 0))
+            jobs.append((0.0, None, 1.0, 0, 0.0))
             continue
         law_leg, lam = margin_leg(leg, tr.scale, margin, model)
-        cells = law_cells(law_leg, tr.scale / lam, model.sigma,
-                          min(float(model.input_bound), spec.input_cap))
-        jobs.append((margin, law_leg, lam, cells))
+        bound = min(float(model.input_bound), spec.input_cap)
+        cells = law_cells(law_leg, tr.scale / lam, model.sigma, bound)
+        push = 0.0 if isinstance(model, DubinsCar) else \
+            wall_push(model.sigma, bound, tr.scale / lam)
+        jobs.append((margin, law_leg, lam, cells, push))
 
     def solve(job):
-        margin, law_leg, lam, cells = job
+        margin, law_leg, lam, cells, push = job
         if law_leg is None:
             return None, False
         heading = cells // 2 if law_leg.model == "dubins" else 0
-        return solved_table(law_leg, cells, heading)
+        return solved_table(law_leg, cells, heading, wall_push=push)
 
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         solved = list(pool.map(solve, jobs))
     out = []
-    for (margin, law_leg, lam, cells), (table, hit) in zip(jobs, solved, strict=True):
+    for (margin, law_leg, lam, cells, push), (table, hit) in zip(jobs, solved, strict=True):
         out.append({"margin": margin, "scale": lam, "table": table, "cache_hit": hit,
                     "spec": None if law_leg is None else
                     {"leg": law_leg.to_json(), "cells": cells,
-                     "heading_cells": cells // 2 if law_leg.model == "dubins" else 0}})
+                     "heading_cells": cells // 2 if law_leg.model == "dubins" else 0,
+                     "wall_push": push}})
     return out
 
 
@@ -129,8 +137,21 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
     return cost
 
 
-def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
-    """Plan a mission end to end; return the plan dict (format ``navtool.plan/2``)."""
+@dataclass
+class Fitted:
+    """The route and the fitted legs of a mission (before the law is chosen)."""
+
+    path: object
+    fitted_legs: list
+    waypoints: object
+    shapes: list
+    ompl_seconds: float
+    fitting_seconds: float
+
+
+def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = None,
+                  start_margin_value: float | None = None) -> Fitted:
+    """Route with OMPL and fit every leg's maximal domain (docs/domains.md)."""
     from navtool.core.domains import fit_legs
 
     say = progress or (lambda _msg: None)
@@ -155,20 +176,38 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
                          "(run `navtool tables build`)",
                          file=str(catalog.directory / "catalog.json"))
     cost = _cost_function(catalog, shapes, model)
+    margin = start_margin(mission) if start_margin_value is None else start_margin_value
     fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
         start_radius=mission.start_radius, goal_radius=mission.goal_radius,
         shapes=shapes, cost=cost, max_leg_cost=mission.planner.max_leg_cost,
-        start_margin=start_margin(mission),
+        start_margin=margin,
     )
     t2 = time.perf_counter()
+    return Fitted(path, fitted_legs, waypoints, shapes, t1 - t0, t2 - t1)
+
+
+def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | None = None,
+                  progress: Callable[[str], None] | None = None) -> tuple[dict, float]:
+    """The plan dict of fitted legs with their laws; returns (plan, law-table seconds).
+
+    ``margins`` overrides the law's margin per leg (each still capped by what the leg
+    admits); ``None`` uses the mission's law for every leg.
+    """
+    say = progress or (lambda _msg: None)
+    model = mission.vehicle
+    d = model.spatial_dim
+    start = np.asarray(mission.start, dtype=float)
+    goal = np.asarray(mission.goal, dtype=float)
+    shapes = fitted.shapes
     say("solving the law tables")
+    t2 = time.perf_counter()
     spec = law_spec(mission)
-    laws = leg_laws([(shapes[fl.shape_index], fl.transform) for fl in fitted_legs], model,
-                    spec)
+    laws = leg_laws([(shapes[fl.shape_index], fl.transform) for fl in fitted.fitted_legs],
+                    model, spec, margins=margins)
     t3 = time.perf_counter()
     legs = []
-    for fl, law in zip(fitted_legs, laws, strict=True):
+    for fl, law in zip(fitted.fitted_legs, laws, strict=True):
         shape = shapes[fl.shape_index]
         kappa_leg = None
         if isinstance(model, DubinsCar):
@@ -187,7 +226,7 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
             q0 = np.array([q0[0], q0[1], fl.transform.angle])
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
-        # the law's own cost oracle: −log g_δ at the start waypoint (DESIGN.md §2)
+        # the law's own cost oracle: −log g_δ at the start waypoint (docs/design.md §2)
         g0 = float(placed.law_success(q0[None, :])[0])
         expected_cost = float(-np.log(g0)) if g0 > 0 else None
         law_json = {"margin": law["margin"], "scale": law["scale"], "table": None}
@@ -206,16 +245,20 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
             "expected_cost": _finite(expected_cost),
             "domain_area": fl.domain.area(),
         })
+    path = fitted.path
+    law_json = spec.to_json()
+    if margins is not None:
+        law_json["rule"] += "; margins raised per leg by plan --require"
     plan = {
         "format": PLAN_FORMAT,
         "navtool_version": __version__,
         "mission": {"file": str(mission.source), "sha256": mission.sha256,
                     "name": mission.name},
         "vehicle": vehicle_to_json(model, mission.control_rate),
-        "law": spec.to_json(),
+        "law": law_json,
         "start": list(map(float, start)),
         "goal": {"center": list(map(float, goal[:d])), "radius": float(mission.goal_radius)},
-        "waypoints": [list(map(float, w)) for w in waypoints],
+        "waypoints": [list(map(float, w)) for w in fitted.waypoints],
         "path": [list(map(float, p)) for p in np.asarray(path.waypoints)],
         "legs": legs,
         "planner": {"name": mission.planner.name, "iterations": mission.planner.iterations,
@@ -223,8 +266,17 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
         "catalog": {"objective": "min expected cost -log g at the start waypoint",
                     "shapes_considered": len(shapes)},
     }
-    geom = getattr(space, "geometry", None) if d == 2 else None
-    return PlanResult(plan, geom, t1 - t0, t2 - t1, t3 - t2)
+    return plan, t3 - t2
+
+
+def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = None) -> PlanResult:
+    """Plan a mission end to end; return the plan dict (format ``navtool.plan/2``)."""
+    fitted = route_and_fit(mission, catalog, progress=progress)
+    plan, tables_seconds = assemble_plan(mission, catalog, fitted, progress=progress)
+    space = mission.free_space()
+    geom = getattr(space, "geometry", None) if mission.vehicle.spatial_dim == 2 else None
+    return PlanResult(plan, geom, fitted.ompl_seconds, fitted.fitting_seconds,
+                      tables_seconds)
 
 
 def _route(mission, space, start, goal, turning):
