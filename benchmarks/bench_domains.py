@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from navtool.core.domains import fit_legs
-from navtool.core.geometry import FreeSpace, FreeSpace2D, FreeSpace3D
+from navtool.core.free_space import FreeSpace, FreeSpace2D, FreeSpace3D
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
 

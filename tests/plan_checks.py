@@ -1,6 +1,6 @@
 """An independent checker of a plan (format ``navtool.plan/2``) against its mission.
 
-Nothing here uses :mod:`navtool.core.geometry` or :mod:`navtool.core.domains`: the
+Nothing here uses :mod:`navtool.core.free_space` or :mod:`navtool.core.domains`: the
 obstacles are rebuilt from the mission's parsed primitives (circles, boxes, polygons,
 intervals, the bounds polygon and the raw map cells), every distance is computed
 directly (circles exactly by centre distance, polygons and cells with shapely), and the

@@ -25,7 +25,7 @@ from navtool.core.domains import (
     fit_legs,
     place_leg,
 )
-from navtool.core.geometry import FreeSpace1D, FreeSpace2D, FreeSpace3D
+from navtool.core.free_space import FreeSpace1D, FreeSpace2D, FreeSpace3D
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
 from navtool.errors import GeometryError

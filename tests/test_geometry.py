@@ -1,4 +1,4 @@
-"""Free space and exact domain containment (navtool.core.geometry).
+"""Free space and exact domain containment (navtool.core.free_space, navtool.core.convex).
 
 Exactness is tested three ways: (1) analytic tangencies, where the nearest point of a
 domain to an obstacle is known by symmetry, moved by ±δ far below any sampling error;
@@ -18,9 +18,9 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from navtool.core.geometry import (
+from navtool.core.convex import ConvexBody
+from navtool.core.free_space import (
     BUFFER_FACTOR,
-    ConvexBody,
     FreeSpace1D,
     FreeSpace2D,
     FreeSpace3D,
@@ -384,7 +384,7 @@ def test_1d_intervals_and_containment():
 def test_segment_box_distance_is_the_exact_minimum():
     # against dense sampling: t ↦ dist is |q − p|-Lipschitz, so the sampled minimum
     # over n + 1 points exceeds the true one by at most |q − p| / (2n)
-    from navtool.core.geometry import _segment_box_distance
+    from navtool.core.convex import segment_box_distance as _segment_box_distance
 
     rng = np.random.default_rng(4)
     lo = rng.uniform(0, 5, (50, 3))
@@ -407,7 +407,7 @@ def test_margin_of_round_domains_is_the_exact_distance():
     # for a disk/ball D = B(z, R), dist(D, K) = dist(z, K) − R exactly: the dual bound
     # must reach it. Tolerance: 2-D rounding (1e-12); 3-D, the tangent-plane search
     # stops at ~1e-11 rad and is first order at box edges and corners (1e-9).
-    from navtool.core.geometry import _point_box_distance
+    from navtool.core.convex import point_box_distance as _point_box_distance
 
     rng = np.random.default_rng(12)
     poly = shapely.Polygon([(4, 4), (6, 4.5), (5.5, 6), (4.2, 5.5)])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import MAPS
 
-from navtool.core.geometry import FreeSpace1D, FreeSpace2D, FreeSpace3D
+from navtool.core.free_space import FreeSpace1D, FreeSpace2D, FreeSpace3D
 from navtool.core.models import DubinsCar, SingleIntegrator
 from navtool.errors import FormatError, InputError
 from navtool.io.mission import Circle, load_mission

@@ -10,7 +10,7 @@ import shapely
 from conftest import MAPS
 from scipy.spatial import cKDTree
 
-from navtool.core.geometry import FreeSpace1D, FreeSpace2D
+from navtool.core.free_space import FreeSpace1D, FreeSpace2D
 from navtool.errors import PlanningError
 from navtool.io.maps import (
     load_map,
@@ -213,7 +213,7 @@ def test_exact_validator_near_wall_and_tolerance():
 
 
 def test_three_d():
-    from navtool.core.geometry import FreeSpace3D
+    from navtool.core.free_space import FreeSpace3D
 
     space = FreeSpace3D((0, 0, 0), (4, 4, 4), [((2.0, 2.0, 2.0), 1.0)],
                         [((0.0, 2.5, 0.0), (1.5, 3.0, 4.0))], 0.1)

@@ -12,7 +12,7 @@ lands exactly on q_i and G_i = B(q_i, ℓε). Then D(ℓ) = q_i + ℓ R (D₀ �
 is convex with g₀ inside, D(ℓ) grows monotonically with ℓ, and the constraints of
 paper eq. (13) are an interval of scales:
 
-* D ⊂ free space (exact, :meth:`~navtool.core.geometry.FreeSpace.scale_limit`):
+* D ⊂ free space (exact, :meth:`~navtool.core.free_space.FreeSpace.scale_limit`):
   ℓ ≤ ℓ_free, computed directly as min over obstacle pieces of max_u N_K(u)/s(u)
   (a rigorous lower bound of the true limit; no bisection needed);
 * closure(G_{i−1}) ⊂ D: ℓ ≥ ℓ_min, the largest gauge of the vertices of a polygon
@@ -33,7 +33,7 @@ paper eq. (13) are an interval of scales:
 The placement is feasible iff ℓ_min ≤ ℓ_max = min(ℓ_free, caps)·(1 − 1e−8); the chosen
 scale is that ℓ_max, and it satisfies every constraint (the free-space bound comes with
 proving directions, the goal-set bounds are closed form or rounded outward); the placed
-domain is checked once more with :meth:`~navtool.core.geometry.FreeSpace.contains_domain`.
+domain is checked once more with :meth:`~navtool.core.free_space.FreeSpace.contains_domain`.
 
 "Maximal" domain
 ----------------
@@ -72,7 +72,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from navtool.core.geometry import ConvexBody, FreeSpace
+from navtool.core.convex import ConvexBody
+from navtool.core.free_space import FreeSpace
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
 from navtool.core.transforms import Similarity, rotation_2d, rotation_aligning_x

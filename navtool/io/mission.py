@@ -9,7 +9,7 @@ that is not a mission at all) whose one-line message names the file, the dotted 
 path and what was expected. Nothing is written; nothing is unpickled.
 
 Semantic checks done on load, against the free space P = S \ (O ⊕ B_c) (paper §II,
-:mod:`navtool.core.geometry`): start and goal inside the bounds, not inside an
+:mod:`navtool.core.free_space`): start and goal inside the bounds, not inside an
 inflated obstacle, not already within the goal set, and in the same connected
 component of P (else "unreachable").
 """
@@ -206,7 +206,7 @@ class Mission:
 
     @cached_property
     def _free_space(self):
-        from navtool.core.geometry import FreeSpace1D, FreeSpace2D, FreeSpace3D
+        from navtool.core.free_space import FreeSpace1D, FreeSpace2D, FreeSpace3D
 
         c = self.clearance
         if self.dim == 1:
@@ -233,7 +233,7 @@ class Mission:
         Returns
         -------
         FreeSpace1D | FreeSpace2D | FreeSpace3D
-            From :mod:`navtool.core.geometry`; map cells enter as polygons.
+            From :mod:`navtool.core.free_space`; map cells enter as polygons.
         """
         return self._free_space
 

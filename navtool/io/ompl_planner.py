@@ -151,7 +151,7 @@ def _motion_space(space, start: np.ndarray, goal: np.ndarray, extent: float):
     (extent/400 when c = 0). Returns ``(None, h)`` (use the exact, slower segment test)
     for a 1-D space, an unknown space type, or when start or goal is not free at c + h.
     """
-    from navtool.core.geometry import FreeSpace2D, FreeSpace3D
+    from navtool.core.free_space import FreeSpace2D, FreeSpace3D
 
     c = float(getattr(space, "clearance", 0.0) or 0.0)
     h = min(c / 2, extent / 400) if c > 0 else extent / 400
@@ -183,7 +183,7 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
     Parameters
     ----------
     space
-        A free space (:mod:`navtool.core.geometry`): ``dim``, ``is_free``,
+        A free space (:mod:`navtool.core.free_space`): ``dim``, ``is_free``,
         ``segment_free``, ``bounding_box`` and a single-point test.
     start, goal
         Positions ``(d,)``; both must be free.

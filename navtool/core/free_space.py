@@ -6,63 +6,29 @@ spaces share one interface: :class:`FreeSpace1D` (intervals), :class:`FreeSpace2
 (a polygonal boundary with disk and polygon obstacles) and :class:`FreeSpace3D` (a box
 with sphere and box obstacles).
 
-Exact containment
------------------
-A leg's domain D (a superellipse, :mod:`navtool.core.superellipse`) is convex, and so is
-every obstacle *piece*: a disk or sphere, a box, or one edge of a polygon. For convex
-sets the distance is the value of a dual problem over unit directions u,
-
-.. math::
-
-    \operatorname{dist}(D, K) = \max_{\|u\| = 1}
-        \big[\min_{y \in K} u \cdot y - h_D(u)\big],
-    \qquad h_D(u) = u \cdot c + \Big(\sum_k |a_k (R^T u)_k|^q\Big)^{1/q},\;
-    q = p/(p-1),
-
-where h_D is the closed-form support function of the superellipse D = {F < 1}.
-*Every* direction u gives a rigorous lower bound on the distance (weak duality: the
-line u·x = h_D(u) separates D from the part of K beyond it), and the maximum is the
-exact distance (strong duality). So a numerical maximisation can only err on the safe
-side: containment is accepted only with a direction that proves it, never because a
-search missed a contact. The true curve or surface is used, not points on it.
-
-Placing a domain as D(ℓ) = z + ℓ S, with S convex and 0 in its interior (support
-function s(u) > 0), the dual condition becomes a bound on the scale,
-
-.. math::
-
-    D(\ell) \text{ avoids } K \oplus B_c
-    \iff \ell \le \max_u \frac{N_K(u)}{s(u)},\qquad
-    N_K(u) = \min_{y \in K} u \cdot (y - z) - c,
-
-so the largest scale :meth:`scale_limit` is computed directly, piece by piece, as the
-maximum of a ratio that is quasi-concave on the arc (cap) of directions where
-N_K > 0 (a concave function over a convex one). Directions are scanned (256 on the
-circle, 400 on the sphere), refined by shrinking local scans (on the circle, or on
-tangent-plane grids on the sphere), and the kinks of N_K (edge normals, box face
-normals) are tried exactly. The result is multiplied by (1 − 1e−12) against rounding.
-A domain is contained iff its centre is free and the largest scale of D − centre
-about its centre is ≥ 1 (:meth:`contains_domain`).
-
-Polygons (obstacles and the workspace boundary) enter as their edges: a connected D
-that avoids every edge by ≥ c and whose centre is free cannot meet the polygon.
-The outer box of :class:`FreeSpace3D` is handled in closed form through h_D(±e_k).
-Boxes are treated exactly through their support function (not inflated as boxes).
-
-Known conservatism: near an exact tangency (distance = c to within ~1e−10 of the
-domain's size) the search may fail to find a proving direction and reject; a domain
-that is accepted is always contained (up to floating-point rounding of h_D).
+The containment machinery (support functions, dual bounds and their maximisers) lives in
+:mod:`navtool.core.convex`; :meth:`FreeSpace.scale_limit` applies it piece by piece.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 import shapely
 
+from navtool.core.convex import (
+    ROUNDING_GUARD as _ROUNDING_GUARD,
+)
+from navtool.core.convex import (
+    ConvexBody,
+    Pieces,
+    maximize_directions,
+    point_box_distance,
+    point_segment_distance,
+    segment_box_distance,
+)
 from navtool.core.superellipse import Superellipse
 
 __all__ = [
@@ -79,316 +45,8 @@ BUFFER_QUAD_SEGS = 16
 #: Enlargement of buffer distances so that the chordal polygon contains the true arc:
 #: a chord of an arc of radius ρ/cos(π/(4·quad_segs)) stays at distance ≥ ρ.
 BUFFER_FACTOR = 1.0 / math.cos(math.pi / (4 * BUFFER_QUAD_SEGS))
-_ROUNDING_GUARD = 1.0 - 1e-12
 
 
-# --------------------------------------------------------------------------- bodies
-@dataclass(frozen=True)
-class ConvexBody:
-    """S = R (D₀ − g): a superellipse D₀ = {Σ|y_k/a_k|^p < 1} shifted by −g and rotated.
-
-    Its support function is s(u) = h₀(Rᵀu) − (Rᵀu)·g with
-    h₀(v) = (Σ_k |a_k v_k|^q)^{1/q}, q = p/(p − 1) (Hölder dual of the p-"norm").
-    The shift g must lie inside D₀ so that 0 is interior to S and s(u) > 0.
-
-    Parameters
-    ----------
-    semi_axes
-        a_k > 0.
-    exponent
-        p ≥ 2 (1-D: unused).
-    rotation
-        R, ``(d, d)``.
-    shift
-        g, ``(d,)``.
-    """
-
-    semi_axes: tuple[float, ...]
-    exponent: float
-    rotation: tuple[tuple[float, ...], ...]
-    shift: tuple[float, ...]
-
-    @classmethod
-    def of_domain(cls, domain: Superellipse) -> ConvexBody:
-        """The body D − centre of a world domain (so D = centre + 1·S)."""
-        return cls(domain.semi_axes, domain.exponent, domain.rotation,
-                   tuple(0.0 for _ in domain.center))
-
-    @classmethod
-    def make(cls, semi_axes, exponent, rotation, shift) -> ConvexBody:
-        """Build from array-likes."""
-        return cls(tuple(float(a) for a in semi_axes), float(exponent),
-                   tuple(tuple(float(v) for v in row) for row in np.asarray(rotation, float)),
-                   tuple(float(v) for v in np.ravel(shift)))
-
-    @property
-    def dim(self) -> int:
-        """Spatial dimension."""
-        return len(self.semi_axes)
-
-    @cached_property
-    def _arrays(self):
-        a = np.asarray(self.semi_axes, dtype=float)
-        r = np.asarray(self.rotation, dtype=float)
-        g = np.asarray(self.shift, dtype=float)
-        p = 2.0 if self.dim == 1 else self.exponent
-        return a, r, g, p / (p - 1.0)
-
-    def support(self, u: np.ndarray) -> np.ndarray:
-        """s(u) for directions ``(..., d)``; returns shape ``(...)``."""
-        a, r, g, q = self._arrays
-        v = np.asarray(u, dtype=float) @ r
-        h0 = np.sum(np.abs(a * v) ** q, axis=-1) ** (1.0 / q)
-        return h0 - v @ g
-
-    def radius(self) -> float:
-        """An upper bound on max_{y ∈ S} |y| (the box of D₀ shifted by g)."""
-        a, _, g, _ = self._arrays
-        return float(np.sqrt(np.sum((a + np.abs(g)) ** 2)))
-
-    def level(self, y: np.ndarray) -> np.ndarray:
-        """F₀(g + Rᵀ y) for points y ``(N, d)`` of S's frame (< 1 inside S)."""
-        a, r, g, _ = self._arrays
-        p = 2.0 if self.dim == 1 else self.exponent
-        body = np.atleast_2d(y) @ r + g
-        return np.sum(np.abs(body / a) ** p, axis=-1)
-
-
-# ---------------------------------------------------------- direction maximisers
-def _unit_circle(t: np.ndarray) -> np.ndarray:
-    return np.stack([np.cos(t), np.sin(t)], axis=-1)
-
-
-def _maximize_circle(make_f, n: int, extra: np.ndarray | None = None,
-                     target: float = math.inf, m: int = 256, local: int = 33,
-                     rounds: int = 8) -> np.ndarray:
-    """Per-piece max over the unit circle of f(U) → ``(n, K)``, U ``(1|n, K, 2)``.
-
-    ``make_f(rows)`` returns f for the pieces ``rows``. Scan of ``m`` angles and the
-    ``extra`` candidates; pieces whose best value is already ≥ ``target`` stop there
-    (only the minimum over pieces matters to the callers). The others are refined by
-    ``rounds`` local scans of ``local`` points on the bracket of ±one step around the
-    best sample, each shrinking the bracket 16-fold (to ~1e−11 rad after 8 rounds; for a
-    unimodal function the maximiser stays in the bracket). Every returned value is a
-    value of f, so for the dual bounds it is always a valid (rigorous) bound.
-    """
-    rows = np.arange(n)
-    f = make_f(rows)
-    t = np.linspace(0.0, 2 * np.pi, m, endpoint=False)
-    vals = f(_unit_circle(t)[None])
-    j = np.argmax(vals, axis=1)
-    best = vals[rows, j]
-    if extra is not None and extra.shape[1] > 0:
-        best = np.maximum(best, f(extra).max(axis=1))
-    act = np.flatnonzero(best < target)
-    if act.size == 0:
-        return best
-    f = make_f(act)
-    step = 2 * np.pi / m
-    lo = t[j[act]] - step
-    hi = t[j[act]] + step
-    sub = best[act]
-    na = act.size
-    frac = np.linspace(0.0, 1.0, local)[None, :]
-    arows = np.arange(na)
-    for _ in range(rounds):
-        x = lo[:, None] + (hi - lo)[:, None] * frac
-        v = f(_unit_circle(x))
-        k = np.argmax(v, axis=1)
-        sub = np.maximum(sub, v[arows, k])
-        h = (hi - lo) / (local - 1)
-        centre = x[arows, k]
-        lo, hi = centre - h, centre + h
-    best[act] = sub
-    return best
-
-
-def _fibonacci_sphere(m: int) -> np.ndarray:
-    k = np.arange(m) + 0.5
-    z = 1.0 - 2.0 * k / m
-    r = np.sqrt(1.0 - z * z)
-    phi = np.pi * (3.0 - math.sqrt(5.0)) * k
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
-
-
-def _tangent_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    ref = np.where(np.abs(u[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]),
-                   np.array([[0.0, 1.0, 0.0]]))
-    e1 = np.cross(u, ref)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(u, e1)
-    return e1, e2
-
-
-def _maximize_sphere(make_f, n: int, extra: np.ndarray | None = None,
-                     target: float = math.inf, m: int = 400, rounds: int = 34) -> np.ndarray:
-    """Per-piece max over the unit sphere: scan, then shrinking 7×7 tangent-plane grids.
-
-    Each round moves to the best of a 7×7 grid of half-width w in the tangent plane at
-    the current direction and halves w (to ~1e−11 after 34 rounds).
-
-    As for :func:`_maximize_circle`, every returned value is a value of f.
-    """
-    rows = np.arange(n)
-    f = make_f(rows)
-    dirs = _fibonacci_sphere(m)
-    vals = f(dirs[None])
-    j = np.argmax(vals, axis=1)
-    best = vals[rows, j]
-    u = dirs[j].copy()
-    if extra is not None and extra.shape[1] > 0:
-        ev = f(extra)
-        k = np.argmax(ev, axis=1)
-        better = ev[rows, k] > best
-        best = np.where(better, ev[rows, k], best)
-        u = np.where(better[:, None], extra[rows, k], u)
-    act = np.flatnonzero(best < target)
-    if act.size == 0:
-        return best
-    f = make_f(act)
-    sub, u = best[act], u[act]
-    na = act.size
-    arows = np.arange(na)
-    k = np.arange(-3, 4) / 3.0
-    ga, gb = (v.ravel()[None, :, None] for v in np.meshgrid(k, k, indexing="ij"))
-    w = 2.0 * math.sqrt(4.0 * np.pi / m)
-    for _ in range(rounds):
-        e1, e2 = _tangent_basis(u)
-        cand = u[:, None, :] + w * (ga * e1[:, None, :] + gb * e2[:, None, :])
-        cand /= np.linalg.norm(cand, axis=2, keepdims=True)
-        cv = f(cand)
-        j = np.argmax(cv, axis=1)
-        better = cv[arows, j] > sub
-        sub = np.where(better, cv[arows, j], sub)
-        u = np.where(better[:, None], cand[arows, j], u)
-        w *= 0.5
-    best[act] = sub
-    return best
-
-
-def _maximize(make_f, n: int, dim: int, extra=None, target: float = math.inf) -> np.ndarray:
-    if n == 0:
-        return np.zeros(0)
-    if dim == 2:
-        return _maximize_circle(make_f, n, extra, target)
-    return _maximize_sphere(make_f, n, extra, target)
-
-
-# ------------------------------------------------------------------ convex pieces
-def _point_segment_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances from points x ``(N, d)`` to segments [a_j, b_j] → ``(N, J)``."""
-    ab = b - a
-    ax = x[:, None, :] - a[None]
-    den = np.sum(ab * ab, axis=1)
-    t = np.clip(np.sum(ax * ab[None], axis=2) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    d = ax - t[..., None] * ab[None]
-    return np.sqrt(np.sum(d * d, axis=2))
-
-
-def _point_box_distance(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Distances from points ``(N, d)`` to boxes [lo_j, hi_j] → ``(N, J)`` (0 inside)."""
-    d = np.maximum(np.maximum(lo[None] - x[:, None], x[:, None] - hi[None]), 0.0)
-    return np.sqrt(np.sum(d * d, axis=2))
-
-
-def _segment_box_distance(p: np.ndarray, q: np.ndarray, lo: np.ndarray,
-                          hi: np.ndarray) -> np.ndarray:
-    """Exact distance from the segment [p, q] to each box [lo_j, hi_j] → ``(J,)``.
-
-    Along x(t) = p + t(q − p) the squared distance Σ_k max(lo_k − x_k, x_k − hi_k, 0)² is
-    a quadratic between the breakpoints where some x_k crosses lo_k or hi_k; on each
-    piece its minimiser is t* = Σ_A d_k (b_k − p_k) / Σ_A d_k² over the active
-    coordinates A (bound b_k), clipped to the piece. The distance is evaluated at every
-    breakpoint and every t*, so the minimum is exact up to rounding.
-    """
-    d = q - p
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tb = np.concatenate([(lo - p) / d, (hi - p) / d], axis=1)
-    tb = np.where(np.isfinite(tb), np.clip(tb, 0.0, 1.0), 0.0)
-    t = np.sort(np.concatenate([np.zeros((len(lo), 1)), np.ones((len(lo), 1)), tb], axis=1),
-                axis=1)
-    a, b = t[:, :-1], t[:, 1:]
-    mid = 0.5 * (a + b)
-    x = p + mid[..., None] * d
-    below = x < lo[:, None, :]
-    above = x > hi[:, None, :]
-    bound = np.where(below, lo[:, None, :], hi[:, None, :])
-    active = below | above
-    num = np.sum(np.where(active, d * (bound - p), 0.0), axis=2)
-    den = np.sum(np.where(active, d * d, 0.0), axis=2)
-    tstar = np.clip(np.where(den > 0, num / np.where(den > 0, den, 1.0), mid), a, b)
-    cand = np.concatenate([t, tstar], axis=1)
-    xc = p + cand[..., None] * d
-    gap = np.maximum(np.maximum(lo[:, None, :] - xc, xc - hi[:, None, :]), 0.0)
-    return np.sqrt(np.sum(gap * gap, axis=2)).min(axis=1)
-
-
-class _Pieces:
-    """Convex obstacle pieces: balls (centre, radius), segments (a, b) and boxes (lo, hi).
-
-    ``n_value(kind, idx, z, U)`` is N_K(u) + c = min_{y∈K} u·(y − z) for the selected
-    pieces, U broadcasting as ``(1|n, K, d)``.
-    """
-
-    def __init__(self, dim, balls=None, segments=None, boxes=None):
-        self.dim = dim
-        e = np.zeros((0, dim))
-        self.ball_c = e if balls is None else balls[0]
-        self.ball_r = np.zeros(0) if balls is None else balls[1]
-        self.seg_a = e if segments is None else segments[0]
-        self.seg_b = e if segments is None else segments[1]
-        self.box_lo = e if boxes is None else boxes[0]
-        self.box_hi = e if boxes is None else boxes[1]
-
-    def distances(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        """Distance from z ``(d,)`` to each piece (0 inside)."""
-        zz = z[None]
-        out = {}
-        out["ball"] = np.maximum(
-            np.linalg.norm(self.ball_c - z, axis=1) - self.ball_r, 0.0)
-        out["seg"] = (_point_segment_distance(zz, self.seg_a, self.seg_b)[0]
-                      if len(self.seg_a) else np.zeros(0))
-        out["box"] = (_point_box_distance(zz, self.box_lo, self.box_hi)[0]
-                      if len(self.box_lo) else np.zeros(0))
-        return out
-
-    def n_value(self, kind: str, idx: np.ndarray, z: np.ndarray):
-        """A function U ↦ min_{y∈K_j} u·(y − z) for the pieces ``idx`` of ``kind``."""
-        if kind == "ball":
-            o = (self.ball_c[idx] - z)[:, None, :]
-            r = self.ball_r[idx][:, None]
-            return lambda u: np.sum(u * o, axis=-1) - r
-        if kind == "seg":
-            a = (self.seg_a[idx] - z)[:, None, :]
-            b = (self.seg_b[idx] - z)[:, None, :]
-            return lambda u: np.minimum(np.sum(u * a, axis=-1), np.sum(u * b, axis=-1))
-        mid = (0.5 * (self.box_lo[idx] + self.box_hi[idx]) - z)[:, None, :]
-        half = (0.5 * (self.box_hi[idx] - self.box_lo[idx]))[:, None, :]
-        return lambda u: np.sum(u * mid, axis=-1) - np.sum(half * np.abs(u), axis=-1)
-
-    def extra_directions(self, kind: str, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Candidate directions ``(n, K, d)`` at the kinks of N_K and toward the piece."""
-        d = self.dim
-        if kind == "ball":
-            v = self.ball_c[idx] - z
-            nv = np.linalg.norm(v, axis=1, keepdims=True)
-            return (v / np.where(nv > 0, nv, 1.0))[:, None, :]
-        if kind == "seg":
-            ab = self.seg_b[idx] - self.seg_a[idx]
-            if d == 2:
-                nrm = np.stack([-ab[:, 1], ab[:, 0]], axis=1)
-                nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-                return np.stack([nrm, -nrm], axis=1)
-            return np.zeros((len(idx), 0, d))
-        eye = np.eye(d)
-        faces = np.concatenate([eye, -eye])[None].repeat(len(idx), axis=0)
-        mid = 0.5 * (self.box_lo[idx] + self.box_hi[idx]) - z
-        nm = np.linalg.norm(mid, axis=1, keepdims=True)
-        toward = (mid / np.where(nm > 0, nm, 1.0))[:, None, :]
-        return np.concatenate([faces, toward], axis=1)
-
-
-# ---------------------------------------------------------------- the interface
 class FreeSpace:
     """Common interface and the exact-containment machinery of the free spaces.
 
@@ -398,7 +56,7 @@ class FreeSpace:
 
     dim: int
     clearance: float
-    _pieces: _Pieces
+    _pieces: Pieces
 
     # -- hooks ---------------------------------------------------------------
     def _outer_limit(self, z: np.ndarray, body: ConvexBody) -> float:
@@ -460,7 +118,7 @@ class FreeSpace:
                     return lambda u: (nfun(u) - c) / body.support(u)
 
                 extra = self._pieces.extra_directions(kind, idx, z)
-                vals = _maximize(make_ratio, idx.size, self.dim, extra, target=ell)
+                vals = maximize_directions(make_ratio, idx.size, self.dim, extra, target=ell)
                 ell = min(ell, float(vals.min()))
                 if ell <= 0:
                     return 0.0
@@ -507,7 +165,7 @@ class FreeSpace:
                 return lambda u: nfun(u) - c - body.support(u)
 
             extra = self._pieces.extra_directions(kind, idx, z)
-            vals = _maximize(make_gap, idx.size, self.dim, extra)
+            vals = maximize_directions(make_gap, idx.size, self.dim, extra)
             best = min(best, float(vals.min()))
         return best
 
@@ -562,7 +220,7 @@ class FreeSpace1D(FreeSpace):
         self.intervals: list[tuple[float, float]] = sorted(free)
         self._lo_arr = np.array([u for u, _ in self.intervals])
         self._hi_arr = np.array([v for _, v in self.intervals])
-        self._pieces = _Pieces(1)
+        self._pieces = Pieces(1)
 
     @property
     def geometry(self) -> list[tuple[float, float]]:
@@ -712,7 +370,7 @@ class FreeSpace2D(FreeSpace):
         ba, bb = _ring_segments([bounds])
         sa, sb = np.concatenate([oa, ba]), np.concatenate([ob, bb])
         self._seg_kind = np.concatenate([np.ones(len(oa), int), np.zeros(len(ba), int)])
-        self._pieces = _Pieces(2, balls=(self._ball_c, self._ball_r), segments=(sa, sb))
+        self._pieces = Pieces(2, balls=(self._ball_c, self._ball_r), segments=(sa, sb))
         lines = [shapely.LineString([a, b]) for a, b in zip(sa, sb, strict=True)]
         self._seg_lines = np.array(lines, dtype=object)
         self._seg_tree = shapely.STRtree(self._seg_lines)
@@ -732,7 +390,7 @@ class FreeSpace2D(FreeSpace):
         out = np.empty(n)
         step = max(1, 2**20 // len(sa))
         for s in range(0, n, step):
-            out[s:s + step] = _point_segment_distance(pts[s:s + step], sa, sb).min(axis=1)
+            out[s:s + step] = point_segment_distance(pts[s:s + step], sa, sb).min(axis=1)
         return out
 
     def _inside(self, pts: np.ndarray) -> np.ndarray:
@@ -929,7 +587,7 @@ class FreeSpace2D(FreeSpace):
             return False
         c = self.clearance
         if len(self._ball_r):
-            d = _point_segment_distance(self._ball_c, p[None], q[None])[:, 0]
+            d = point_segment_distance(self._ball_c, p[None], q[None])[:, 0]
             if np.any(d < self._ball_r + c):
                 return False
         if np.array_equal(p, q):
@@ -1036,7 +694,7 @@ class FreeSpace3D(FreeSpace):
         bl = np.array([np.minimum(a, b) for a, b in self.boxes], dtype=float).reshape(-1, 3)
         bh = np.array([np.maximum(a, b) for a, b in self.boxes], dtype=float).reshape(-1, 3)
         self._box_lo, self._box_hi = bl, bh
-        self._pieces = _Pieces(3, balls=(self._sph_c, self._sph_r), boxes=(bl, bh))
+        self._pieces = Pieces(3, balls=(self._sph_c, self._sph_r), boxes=(bl, bh))
         self._voxels = int(voxels)
 
     def distance_to_obstacles(self, points: np.ndarray) -> np.ndarray:
@@ -1048,7 +706,7 @@ class FreeSpace3D(FreeSpace):
             dd = np.linalg.norm(x[:, None] - self._sph_c[None], axis=2) - self._sph_r
             d = np.minimum(d, np.maximum(dd.min(axis=1), 0.0))
         if len(self._box_lo):
-            d = np.minimum(d, _point_box_distance(x, self._box_lo, self._box_hi).min(axis=1))
+            d = np.minimum(d, point_box_distance(x, self._box_lo, self._box_hi).min(axis=1))
         return d
 
     def is_free(self, points: np.ndarray) -> np.ndarray:
@@ -1079,7 +737,7 @@ class FreeSpace3D(FreeSpace):
         """Whether every point of [p, q] is free (exact, closed form).
 
         Bounds: both ends inside the eroded box (convex). Spheres: point–segment distance
-        of the centre. Boxes: :func:`_segment_box_distance`, the exact minimum of the
+        of the centre. Boxes: :func:`segment_box_distance`, the exact minimum of the
         piecewise-quadratic squared distance along the segment.
         """
         p = np.asarray(p, dtype=float).ravel()
@@ -1089,12 +747,12 @@ class FreeSpace3D(FreeSpace):
             if np.any(x < self.lo + c) or np.any(x > self.hi - c):
                 return False
         if len(self._sph_r):
-            d = _point_segment_distance(self._sph_c, p[None], q[None])[:, 0]
+            d = point_segment_distance(self._sph_c, p[None], q[None])[:, 0]
             if np.any(d < self._sph_r + c):
                 return False
         if not len(self._box_lo):
             return True
-        dist = _segment_box_distance(p, q, self._box_lo, self._box_hi)
+        dist = segment_box_distance(p, q, self._box_lo, self._box_hi)
         return bool(np.all(dist >= c)) if c > 0 else bool(np.all(dist > 0))
 
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray]:
