@@ -36,10 +36,11 @@ function s(u) > 0), the dual condition becomes a bound on the scale,
 
 so the largest scale (:meth:`navtool.core.free_space.FreeSpace.scale_limit`) is computed
 directly, piece by piece, as the maximum of a ratio that is quasi-concave on the arc
-(cap) of directions where N_K > 0 (a concave function over a convex one). Directions
-are scanned (256 on the circle, 400 on the sphere), refined by shrinking local scans (on the circle, or on
-tangent-plane grids on the sphere), and the kinks of N_K (edge normals, box face
-normals) are tried exactly. The result is multiplied by (1 − 1e−12) against rounding.
+(cap) of directions where N_K > 0 (a concave function over a convex one). Directions are
+scanned (256 on the circle, 400 on the sphere), refined by shrinking local scans (on the
+circle, or on tangent-plane grids on the sphere), and the kinks of N_K (edge normals,
+box face normals) are tried exactly. The result is multiplied by (1 − 1e−12) against
+rounding.
 A domain is contained iff its centre is free and the largest scale of D − centre
 about its centre is ≥ 1 (:meth:`navtool.core.free_space.FreeSpace.contains_domain`).
 
