@@ -341,9 +341,9 @@ def test_angle_offsets_never_lose_and_can_win():
     free = FreeSpace2D(BOX, [((4.5, 6.6), 0.6)], [], 0.1)
     start, goal = np.array([3.0, 5.0]), np.array([6.0, 5.0])
     grp = dedupe_shapes(shapes_2d())[1]
-    plain = place_leg(free, grp, 1, start, 0.1, goal, 0.3)
+    plain = place_leg(free, grp, 1, start, 0.1, goal, 0.3, fast=False)
     turned = place_leg(free, grp, 1, start, 0.1, goal, 0.3,
-                       angle_offsets=(0.0, -0.15, 0.15))
+                       angle_offsets=(0.0, -0.15, 0.15), fast=False)
     assert len(plain) == 1 and plain[0].transform.angle == pytest.approx(0.0, abs=1e-12)
     best_plain = plain[0].scale_max
     best_turned = max(p.scale_max for p in turned)

@@ -57,16 +57,20 @@ that is accepted is always contained (up to floating-point rounding of h_D).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
 
 from navtool.core.superellipse import Superellipse
 
 __all__ = [
     "ConvexBody",
+    "gauge_bounds",
+    "gauge_lower_bound",
     "ROUNDING_GUARD",
     "maximize_directions",
     "point_segment_distance",
@@ -148,6 +152,188 @@ class ConvexBody:
         p = 2.0 if self.dim == 1 else self.exponent
         body = np.atleast_2d(y) @ r + g
         return np.sum(np.abs(body / a) ** p, axis=-1)
+
+    @property
+    def _inradius(self) -> float:
+        return _inradius_of(self.semi_axes, self.exponent, self.shift)
+
+    def inradius(self, samples: int = 2048) -> float:
+        """A lower bound on min_u s(u), the radius of the largest ball about 0 in S.
+
+        s is Lipschitz on the unit circle with constant ≤ :meth:`radius` (|s(u) − s(v)|
+        ≤ max_{y∈S} |y|·|u − v|), so the least of ``samples`` equally spaced values minus
+        radius·2 sin(π/(2·samples)) bounds it from below (2-D; 1-D: exact).
+        """
+        if self.dim == 1:
+            return float(min(self.support(np.array([[1.0], [-1.0]]))))
+        if self.dim != 2:
+            raise NotImplementedError("inradius is implemented in 1-D and 2-D")
+        t = 2.0 * np.pi * np.arange(samples) / samples
+        vals = self.support(np.column_stack([np.cos(t), np.sin(t)]))
+        return float(vals.min() - self.radius() * 2.0 * math.sin(math.pi / (2 * samples)))
+
+
+@functools.lru_cache(maxsize=256)
+def _inradius_of(semi_axes, exponent, shift) -> float:
+    """ConvexBody.inradius, which does not depend on the rotation (cached)."""
+    dim = len(semi_axes)
+    return ConvexBody(semi_axes, exponent, tuple(tuple(float(i == j) for j in range(dim))
+                                                 for i in range(dim)), shift).inradius()
+
+
+def gauge_bounds(body: ConvexBody, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds on the gauge γ(w) = inf{ℓ > 0 : w ∈ ℓS} of S = R(D₀ − g₀).
+
+    Along the ray y(σ) = g₀ + σ Rᵀw the convex level φ(σ) = F₀(y(σ)) − 1 is negative at
+    0 and crosses 0 once, at σ* = 1/γ. For p = 2 the root is closed form; otherwise
+    Newton's method from a point beyond the root (where some |y_k| = 1) decreases
+    monotonically to σ* (φ convex). Checking φ < 0 at σ(1 − 1e−12) certifies
+    σ_lo ≤ σ*, hence γ ≤ 1/σ_lo (the upper bound); checking φ ≥ 0 at σ(1 + 1e−12)
+    certifies σ_hi ≥ σ*, hence γ ≥ 1/σ_hi (the lower bound). Where a check fails,
+    bisection (56 halvings) takes over. γ(0) = 0.
+    """
+    w = np.atleast_2d(np.asarray(w, dtype=float))
+    if body.dim == 2:
+        a, r, g, _ = body._arrays
+        lower = np.empty(len(w))
+        upper = np.empty(len(w))
+        _gauge_2d(np.ascontiguousarray(w), r[0, 0], r[0, 1], r[1, 0], r[1, 1], a[0], a[1],
+                  g[0], g[1], float(body.exponent), body.radius(), lower, upper)
+        return lower, upper
+    norm = np.linalg.norm(w, axis=1)
+    lower = np.zeros(len(w))
+    upper = np.zeros(len(w))
+    nz = norm > 0
+    if not np.any(nz):
+        return lower, upper
+    a, r, g, _ = body._arrays
+    p = 2.0 if body.dim == 1 else body.exponent
+    wn = w[nz]
+    v = (wn @ r) / a  # direction in scaled body coordinates
+    g_s = g / a
+    if p == 2.0:
+        # |g + σv|² = 1: the positive root in closed form
+        vv = np.sum(v * v, axis=1)
+        gv = v @ g_s
+        sig = (-gv + np.sqrt(np.maximum(gv * gv - vv * (g_s @ g_s - 1.0), 0.0))) / vv
+    else:
+        # |g_k + σ v_k| < 1 for every k inside D₀: a start beyond the root
+        with np.errstate(divide="ignore"):
+            sig = np.min(np.where(v != 0, (1.0 - g_s * np.sign(v)) / np.abs(v), np.inf),
+                         axis=1)
+    for _ in range(0 if p == 2.0 else 40):
+        y = g_s + sig[:, None] * v
+        ay = np.abs(y)
+        phi = np.sum(ay**p, axis=1) - 1.0
+        dphi = np.sum(p * ay ** (p - 1) * np.sign(y) * v, axis=1)
+        step = np.where(dphi > 0, phi / np.where(dphi > 0, dphi, 1.0), 0.0)
+        sig = sig - step
+        if np.all(np.abs(step) <= 1e-14 * sig):
+            break
+    big = 2.0 * body.radius() / norm[nz]  # beyond every root: |σw| ≥ 2·radius(S)
+
+    def bisect(rows):
+        blo = np.zeros(rows.size)
+        bhi = big[rows].copy()
+        for _ in range(56):
+            mid = 0.5 * (blo + bhi)
+            inside = body.level(mid[:, None] * wn[rows]) < 1.0
+            blo = np.where(inside, mid, blo)
+            bhi = np.where(inside, bhi, mid)
+        return blo, bhi
+
+    lo = sig * (1.0 - 1e-12)
+    hi = sig * (1.0 + 1e-12)
+    ok_lo = body.level(lo[:, None] * wn) < 1.0
+    ok_hi = ~(body.level(hi[:, None] * wn) < 1.0) & np.isfinite(hi)
+    bad = np.flatnonzero(~(ok_lo & ok_hi))
+    if bad.size:
+        blo, bhi = bisect(bad)
+        lo[bad] = blo
+        hi[bad] = bhi
+    with np.errstate(divide="ignore"):
+        upper[nz] = np.where(lo > 0, 1.0 / lo, np.inf)
+        lower[nz] = 1.0 / hi
+    return lower, upper
+
+
+def gauge_lower_bound(body: ConvexBody, w: np.ndarray) -> np.ndarray:
+    """γ(w) bounded from below (:func:`gauge_bounds`): w ∉ ℓS for every ℓ < the value.
+
+    2-D bodies use a compiled scalar version of the same Newton iteration and checks
+    (:func:`_gauge_2d`).
+    """
+    return gauge_bounds(body, w)[0]
+
+
+@numba.njit(cache=True)
+def _level2(y0, y1, a0, a1, g0, g1, p):
+    t0 = abs((y0 + g0) / a0)
+    t1 = abs((y1 + g1) / a1)
+    if p == 2.0:
+        return t0 * t0 + t1 * t1
+    return t0**p + t1**p
+
+
+@numba.njit(cache=True)
+def _gauge_2d(w, r00, r01, r10, r11, a0, a1, g0, g1, p, radius, lower, upper):
+    """Bounds 1/σ_hi ≤ γ ≤ 1/σ_lo of the gauge of 2-D points (see :func:`gauge_bounds`)."""
+    gs0 = g0 / a0
+    gs1 = g1 / a1
+    for k in range(w.shape[0]):
+        wx = w[k, 0]
+        wy = w[k, 1]
+        nrm = math.sqrt(wx * wx + wy * wy)
+        if nrm == 0.0:
+            lower[k] = 0.0
+            upper[k] = 0.0
+            continue
+        # body frame: Rᵀw = (w @ r)
+        b0 = wx * r00 + wy * r10
+        b1 = wx * r01 + wy * r11
+        v0 = b0 / a0
+        v1 = b1 / a1
+        if p == 2.0:
+            vv = v0 * v0 + v1 * v1
+            gv = v0 * gs0 + v1 * gs1
+            gg = gs0 * gs0 + gs1 * gs1
+            sig = (-gv + math.sqrt(max(gv * gv - vv * (gg - 1.0), 0.0))) / vv
+        else:
+            sig = math.inf
+            if v0 != 0.0:
+                sig = min(sig, (1.0 - gs0 * (1.0 if v0 > 0 else -1.0)) / abs(v0))
+            if v1 != 0.0:
+                sig = min(sig, (1.0 - gs1 * (1.0 if v1 > 0 else -1.0)) / abs(v1))
+            for _ in range(60):
+                y0 = gs0 + sig * v0
+                y1 = gs1 + sig * v1
+                ay0 = abs(y0)
+                ay1 = abs(y1)
+                phi = ay0**p + ay1**p - 1.0
+                s0 = 1.0 if y0 > 0 else (-1.0 if y0 < 0 else 0.0)
+                s1 = 1.0 if y1 > 0 else (-1.0 if y1 < 0 else 0.0)
+                dphi = p * (ay0 ** (p - 1.0) * s0 * v0 + ay1 ** (p - 1.0) * s1 * v1)
+                if not dphi > 0.0:
+                    break
+                step = phi / dphi
+                sig -= step
+                if abs(step) <= 1e-14 * sig:
+                    break
+        hi = sig * (1.0 + 1e-12)
+        lo = sig * (1.0 - 1e-12)
+        ok = (math.isfinite(hi) and _level2(hi * b0, hi * b1, a0, a1, g0, g1, p) >= 1.0
+              and lo > 0.0 and _level2(lo * b0, lo * b1, a0, a1, g0, g1, p) < 1.0)
+        if not ok:  # bisection on [0, beyond every root]
+            lo = 0.0
+            hi = 2.0 * radius / nrm
+            for _ in range(56):
+                mid = 0.5 * (lo + hi)
+                if _level2(mid * b0, mid * b1, a0, a1, g0, g1, p) < 1.0:
+                    lo = mid
+                else:
+                    hi = mid
+        lower[k] = 1.0 / hi
+        upper[k] = 1.0 / lo if lo > 0.0 else math.inf
 
 
 # ---------------------------------------------------------- direction maximisers

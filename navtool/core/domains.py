@@ -72,7 +72,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from navtool.core.convex import ConvexBody
+from navtool.core.convex import ConvexBody, gauge_bounds
 from navtool.core.free_space import FreeSpace
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
@@ -87,6 +87,7 @@ __all__ = [
     "dedupe_shapes",
     "ball_vertices",
     "place_leg",
+    "refine_placement",
     "fit_legs",
 ]
 
@@ -234,59 +235,8 @@ def ball_vertices(dim: int) -> np.ndarray:
 
 
 def _gauge(body: ConvexBody, w: np.ndarray) -> np.ndarray:
-    """Upper bounds on the gauge γ(w) = inf{ℓ > 0 : w ∈ ℓS} of S = R(D₀ − g₀).
-
-    Along the ray y(σ) = g₀ + σ Rᵀw the convex level φ(σ) = F₀(y(σ)) − 1 is negative at
-    0 and crosses 0 once, at σ* = 1/γ. For p = 2 the root is closed form; otherwise
-    Newton's method from a point beyond the root (where some |y_k| = 1) decreases
-    monotonically to σ* (φ convex). Stepping 1e−12 below the result and
-    checking φ < 0 there certifies σ_lo ≤ σ*, hence γ ≤ 1/σ_lo. Where the check fails,
-    bisection (56 halvings) takes over.
-    """
-    w = np.atleast_2d(w)
-    norm = np.linalg.norm(w, axis=1)
-    out = np.zeros(len(w))
-    nz = norm > 0
-    if not np.any(nz):
-        return out
-    a, r, g, _ = body._arrays
-    p = 2.0 if body.dim == 1 else body.exponent
-    v = (w[nz] @ r) / a  # direction in scaled body coordinates
-    g_s = g / a
-    if p == 2.0:
-        # |g + σv|² = 1: the positive root in closed form
-        vv = np.sum(v * v, axis=1)
-        gv = v @ g_s
-        sig = (-gv + np.sqrt(np.maximum(gv * gv - vv * (g_s @ g_s - 1.0), 0.0))) / vv
-    else:
-        # |g_k + σ v_k| < 1 for every k inside D₀: a start beyond the root
-        with np.errstate(divide="ignore"):
-            sig = np.min(np.where(v != 0, (1.0 - g_s * np.sign(v)) / np.abs(v), np.inf),
-                         axis=1)
-    for _ in range(0 if p == 2.0 else 40):
-        y = g_s + sig[:, None] * v
-        ay = np.abs(y)
-        phi = np.sum(ay**p, axis=1) - 1.0
-        dphi = np.sum(p * ay ** (p - 1) * np.sign(y) * v, axis=1)
-        step = np.where(dphi > 0, phi / np.where(dphi > 0, dphi, 1.0), 0.0)
-        sig = sig - step
-        if np.all(np.abs(step) <= 1e-14 * sig):
-            break
-    lo = sig * (1.0 - 1e-12)
-    ok = body.level(lo[:, None] * w[nz]) < 1.0
-    if not np.all(ok):
-        bad = np.flatnonzero(~ok)
-        blo = np.zeros(bad.size)
-        bhi = np.full(bad.size, 2.0 * body.radius()) / norm[nz][bad]
-        for _ in range(56):
-            mid = 0.5 * (blo + bhi)
-            inside = body.level(mid[:, None] * w[nz][bad]) < 1.0
-            blo = np.where(inside, mid, blo)
-            bhi = np.where(inside, bhi, mid)
-        lo[bad] = blo
-    with np.errstate(divide="ignore"):
-        out[nz] = np.where(lo > 0, 1.0 / lo, np.inf)
-    return out
+    """Upper bounds on the gauge γ(w) (:func:`navtool.core.convex.gauge_bounds`)."""
+    return gauge_bounds(body, w)[1]
 
 
 def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
@@ -304,7 +254,8 @@ def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
 def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start_radius: float,
               goal, goal_radius_cap: float,
               angle_offsets: Sequence[float] = (0.0,),
-              feasibility_only: bool = False, start_margin: float = 0.0) -> list[Placement]:
+              feasibility_only: bool = False, start_margin: float = 0.0,
+              fast: bool = True) -> list[Placement]:
     """All feasible placements (one per trial angle) of a shape on a leg, at ℓ_max.
 
     Parameters
@@ -329,6 +280,11 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     start_margin
         m ≥ 0: require B(q_{i−1}, r_{i−1} + m) ⊂ D, so every start on ∂G_{i−1} is at
         least m from the domain's wall (disjointness still uses r_{i−1}).
+    fast
+        Use the free space's fast, rigorous (conservative) scale bound where it has one
+        (:meth:`~navtool.core.free_space.FreeSpace.fast_scale_limit`); False: the exact
+        dual bound, as tight as it gets (:func:`refine_placement` enlarges a chosen fast
+        placement to it).
 
     Returns
     -------
@@ -354,11 +310,26 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
         lmin = float(_gauge(body, verts).max()) * _STRICT
         if not lmin < cap:
             continue
+        quick = free.fast_scale_limit(q1, body, cap=cap, floor=lmin) if fast else None
         if feasibility_only:
-            if free.scale_limit(q1, body, cap=lmin, floor=lmin * _SHRINK) >= lmin * _SHRINK:
+            if quick is not None:
+                ok = quick * _SHRINK >= lmin
+            else:
+                ok = free.scale_limit(q1, body, cap=lmin, floor=lmin * _SHRINK) >= \
+                    lmin * _SHRINK
+            if ok:
                 offset = q1 - lmin * (rot @ g0)
                 return [Placement(group_index, Similarity.from_matrix(offset, lmin, rot),
                                   lmin, lmin)]
+            continue
+        if quick is not None:
+            # rigorous by construction (navtool/core/clearance.py): no further check
+            lmax = quick * _SHRINK
+            if not lmax >= lmin:
+                continue
+            offset = q1 - lmax * (rot @ g0)
+            out.append(Placement(group_index, Similarity.from_matrix(offset, lmax, rot),
+                                 lmin, lmax))
             continue
         lmax = free.scale_limit(q1, body, cap=cap, floor=lmin) * _SHRINK
         if not lmax >= lmin:
@@ -370,6 +341,30 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
             continue
         out.append(pl)
     return out
+
+
+def refine_placement(free: FreeSpace, group: ShapeGroup, pl: Placement, goal,
+                     cap: float) -> Placement:
+    """A chosen placement enlarged to the exact dual bound (never smaller), then checked.
+
+    The fast bound is conservative by a few raster cells; the exact
+    :meth:`~navtool.core.free_space.FreeSpace.scale_limit` (with the fast scale as its
+    floor) gives the domain back what the raster withheld. The result is verified with
+    :meth:`~navtool.core.free_space.FreeSpace.contains_domain`; if that fails the fast
+    placement (rigorous on its own) is kept.
+    """
+    leg = group.leg
+    q1 = np.asarray(goal, dtype=float).ravel()
+    rot = pl.transform.matrix
+    g0 = np.asarray(leg.goal_center, dtype=float)
+    body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
+    exact = free.scale_limit(q1, body, cap=cap) * _SHRINK
+    if not exact > pl.scale_max:
+        return pl
+    offset = q1 - exact * (rot @ g0)
+    bigger = Placement(pl.group, Similarity.from_matrix(offset, exact, rot), pl.scale_min,
+                       exact)
+    return bigger if free.contains_domain(bigger.domain(leg)) else pl
 
 
 def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
@@ -493,6 +488,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         else float(max_goal_radius)
 
     margin = [0.0, max_leg_cost]  # start margin and cost cap in force (set below)
+    precise = [False]  # True: exact scale bounds (the fast raster found nothing)
 
     def best_placement(q0, r0, q1, rcap, final, any_only=False):
         if rcap is None:
@@ -506,15 +502,16 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         any_only = any_only and margin[1] is None
         for gi, grp in enumerate(groups):
             for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
-                                feasibility_only=any_only, start_margin=margin[0]):
+                                feasibility_only=any_only, start_margin=margin[0],
+                                fast=not precise[0]):
                 if any_only:
                     return ((0.0, grp.indices[0], "any"), pl)
                 score = _score(pl, grp, q0, cost)
                 if margin[1] is not None and not score[0] <= margin[1]:
                     continue
                 if best is None or score[0] < best[0][0]:
-                    best = (score, pl)
-        return best
+                    best = (score, pl, rcap)
+        return None if best is None else best[:2] if any_only else best
 
     # D(ℓ) ⊂ B(q_i, ℓ·radius(S)) must hold q_{i−1}: |q_i − q_{i−1}| < ℓ_cap·radius(S)
     reach = max(r_max / g.leg.goal_radius * ConvexBody.make(
@@ -534,21 +531,30 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
                                 "for the shapes")
         found = None
-        for limits in margins:
-            margin[:] = limits
-            if free.segment_free(q0, q_goal):
-                b = best_placement(q0, r0, q_goal, goal_radius, True)
-                if b is not None:
-                    found = (poly.length, q_goal, b, True)
-            if found is None:
-                found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
-                                       scan_points, refine_steps, min_leg_length)
+        for exact_pass in (False, True):
+            precise[0] = exact_pass
+            for limits in margins:
+                margin[:] = limits
+                if free.segment_free(q0, q_goal):
+                    b = best_placement(q0, r0, q_goal, goal_radius, True)
+                    if b is not None:
+                        found = (poly.length, q_goal, b, True)
+                if found is None:
+                    found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
+                                           scan_points, refine_steps, min_leg_length)
+                if found is not None:
+                    break
             if found is not None:
                 break
+        precise[0] = False
         if found is None:
             _raise_no_fit(free, groups, q0, r0)
-        s1, q1, (score, pl), final = found
+        s1, q1, (score, pl, rcap), final = found
         grp = groups[pl.group]
+        refined = refine_placement(free, grp, pl, q1, _scale_cap(pl, grp, q0, r0, rcap))
+        if refined is not pl:
+            pl = refined
+            score = _score(pl, grp, q0, cost)
         legs.append(FittedLeg(
             index=len(legs) + 1,
             start_center=tuple(float(v) for v in q0),
@@ -614,6 +620,14 @@ def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
     if full is None:  # pragma: no cover - feasibility at ℓ_min implies a full placement
         return None
     return lo, q, full, False
+
+
+def _scale_cap(pl: Placement, group: ShapeGroup, q0, r0: float, rcap: float) -> float:
+    """The goal-set caps of a leg on ℓ: disjoint goal sets and ℓε ≤ ``rcap``."""
+    eps = group.leg.goal_radius
+    q1 = pl.transform.to_world(np.asarray(group.leg.goal_center)[None])[0]
+    dist = float(np.linalg.norm(q1 - np.asarray(q0, dtype=float)))
+    return min((dist - r0) / eps / _STRICT, rcap / eps)
 
 
 def _raise_no_fit(free, groups, q0, r0):

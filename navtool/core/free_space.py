@@ -127,6 +127,15 @@ class FreeSpace:
                 start += 256
         return max(ell * _ROUNDING_GUARD, 0.0)
 
+    def fast_scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
+                         floor: float = 0.0) -> float | None:
+        """A fast rigorous lower bound on :meth:`scale_limit`, or None where there is none.
+
+        Planar spaces answer from their certified clearance raster
+        (:class:`navtool.core.clearance.ClearanceRaster`); the others return None.
+        """
+        return None
+
     def contains_domain(self, domain: Superellipse) -> bool:
         """Whether the open domain D lies in the free space (exact; see module docstring).
 
@@ -376,6 +385,50 @@ class FreeSpace2D(FreeSpace):
         self._seg_tree = shapely.STRtree(self._seg_lines)
         self._raster = None
         self._calls = 0
+        self._clearance = None
+
+    # -- the certified clearance raster -------------------------------------------
+    def clearance_raster(self, seed_point=None):
+        """The certified clearance raster (built on first use; ``seed_point`` picks the
+        free component, default the first point asked about).
+        """
+        if self._clearance is None:
+            from navtool.core.clearance import ClearanceRaster
+
+            lo, hi = self.bounding_box()
+            seed = (0.5 * (lo + hi)) if seed_point is None else np.asarray(seed_point, float)
+            self._clearance = ClearanceRaster(
+                lo, hi, (self._pieces.seg_a, self._pieces.seg_b),
+                (self._ball_c, self._ball_r), seed,
+                clearance=self.clearance)
+        return self._clearance
+
+    def fast_scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
+                         floor: float = 0.0) -> float | None:
+        """Rigorous lower bound on :meth:`scale_limit` from the clearance raster (fast)."""
+        raster = self.clearance_raster(z)
+        return raster.scale_bound(z, body, self.clearance, cap=cap, floor=floor)
+
+    def with_clearance(self, clearance: float) -> FreeSpace2D:
+        """The same workspace at another clearance, sharing the geometry and the raster.
+
+        Cheap (no geometry is rebuilt): used to route with extra room and to check
+        motions at a widened clearance.
+        """
+        import copy
+
+        if clearance < 0:
+            raise ValueError("clearance must be >= 0")
+        other = copy.copy(self)
+        other.clearance = float(clearance)
+        other._raster = None
+        other._calls = 0
+        other.__dict__.pop("geometry", None)
+        other.__dict__.pop("_components", None)
+        if self._clearance is None:
+            self.clearance_raster()
+        other._clearance = self._clearance
+        return other
 
     # -- exact distance -------------------------------------------------------
     def _segment_distance(self, pts: np.ndarray) -> np.ndarray:
@@ -536,7 +589,14 @@ class FreeSpace2D(FreeSpace):
         def exact(x: float, y: float) -> bool:
             return bool(self._is_free_exact(np.array([[x, y]]))[0])
 
+        fast = self._clearance
+        cfast = self.clearance
+
         def point_free(x: float, y: float) -> bool:
+            if fast is not None:
+                status = fast.point_status(x, y, cfast)
+                if status >= 0:
+                    return bool(status)
             ix = int((x - x0) * inv // 1)
             iy = int((y - y0) * inv // 1)
             if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
@@ -578,14 +638,19 @@ class FreeSpace2D(FreeSpace):
     def segment_free(self, p, q) -> bool:
         """Whether every point of the segment [p, q] is free (exact).
 
-        The start is free, the segment stays ≥ c from every polygon/bounds edge (GEOS
+        Certified cells of the clearance raster (once built) answer at once; otherwise
+        the start is free, the segment stays ≥ c from every polygon/bounds edge (GEOS
         distance) and ≥ r + c from every disk centre (closed-form point–segment distance).
         """
         p = np.asarray(p, dtype=float).ravel()
         q = np.asarray(q, dtype=float).ravel()
+        c = self.clearance
+        if self._clearance is not None:
+            status = self._clearance.segment_status(p, q, c)
+            if status >= 0:
+                return bool(status)
         if not bool(self._is_free_exact(p[None])[0]):
             return False
-        c = self.clearance
         if len(self._ball_r):
             d = point_segment_distance(self._ball_c, p[None], q[None])[:, 0]
             if np.any(d < self._ball_r + c):

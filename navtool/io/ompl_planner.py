@@ -162,7 +162,7 @@ def _motion_space(space, start: np.ndarray, goal: np.ndarray, extent: float):
     wider = cache.get(h)
     if wider is None:
         if isinstance(space, FreeSpace2D):
-            wider = FreeSpace2D(space.bounds, space.circles, space.polygons, c + h)
+            wider = space.with_clearance(c + h)
         else:
             wider = FreeSpace3D(space.lo, space.hi, space.spheres, space.boxes, c + h)
         cache[h] = wider

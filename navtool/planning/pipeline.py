@@ -296,10 +296,14 @@ def _route(mission, space, start, goal, turning):
 
     lo, hi = space.bounding_box()
     diag = float(np.linalg.norm(np.asarray(hi) - np.asarray(lo)))
+    if hasattr(space, "clearance_raster"):
+        space.clearance_raster(start)  # certified cells answer most point and motion checks
     last_error = None
     for frac in (0.04, 0.02, 0.01, 0.0):
         if frac > 0:
-            routed = replace(mission, clearance=mission.clearance + frac * diag).free_space()
+            extra = mission.clearance + frac * diag
+            routed = space.with_clearance(extra) if hasattr(space, "with_clearance") \
+                else replace(mission, clearance=extra).free_space()
             if not (routed.is_free(start[None])[0] and routed.is_free(goal[None])[0]):
                 _log.info("routing margin %.3g m (%g%% of the diagonal): start or goal not "
                           "free with it, relaxing", frac * diag, 100 * frac)
