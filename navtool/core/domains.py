@@ -81,6 +81,7 @@ from navtool.errors import GeometryError
 
 __all__ = [
     "DEFAULT_MAX_GOAL_FACTOR",
+    "DEFAULT_GOAL_FLOOR_FACTOR",
     "FittedLeg",
     "Placement",
     "ShapeGroup",
@@ -93,6 +94,9 @@ __all__ = [
 
 #: Default r_max = DEFAULT_MAX_GOAL_FACTOR · r_N for intermediate goal sets.
 DEFAULT_MAX_GOAL_FACTOR = 2.0
+#: Default floor DEFAULT_GOAL_FLOOR_FACTOR · r_N of intermediate goal radii (relaxed by
+#: halves where a passage leaves no room).
+DEFAULT_GOAL_FLOOR_FACTOR = 0.25
 _STRICT = 1.0 + 1e-9
 #: The chosen scale is ℓ_max·(1 − 1e−8): a relative margin under the exact limit so the
 #: independent containment check (about the domain's centre) proves it too.
@@ -255,7 +259,7 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
               goal, goal_radius_cap: float,
               angle_offsets: Sequence[float] = (0.0,),
               feasibility_only: bool = False, start_margin: float = 0.0,
-              fast: bool = True) -> list[Placement]:
+              fast: bool = True, goal_radius_floor: float = 0.0) -> list[Placement]:
     """All feasible placements (one per trial angle) of a shape on a leg, at ℓ_max.
 
     Parameters
@@ -280,6 +284,9 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     start_margin
         m ≥ 0: require B(q_{i−1}, r_{i−1} + m) ⊂ D, so every start on ∂G_{i−1} is at
         least m from the domain's wall (disjointness still uses r_{i−1}).
+    goal_radius_floor
+        Least goal radius ℓε of the placement (intermediate legs: no tiny hand-over
+        sets), i.e. ℓ ≥ floor/ε.
     fast
         Use the free space's fast, rigorous (conservative) scale bound where it has one
         (:meth:`~navtool.core.free_space.FreeSpace.fast_scale_limit`); False: the exact
@@ -307,7 +314,7 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     for off in offsets:
         rot = _rotation(d, off)
         body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
-        lmin = float(_gauge(body, verts).max()) * _STRICT
+        lmin = max(float(_gauge(body, verts).max()) * _STRICT, goal_radius_floor / eps)
         if not lmin < cap:
             continue
         quick = free.fast_scale_limit(q1, body, cap=cap, floor=lmin) if fast else None
@@ -405,7 +412,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              max_goal_radius: float | None = None,
              angle_offsets: Sequence[float] = (0.0,),
              min_leg_length: float | None = None, max_leg_cost: float | None = None,
-             start_margin: float = 0.0,
+             start_margin: float = 0.0, min_goal_radius: float | None = None,
              scan_points: int = 24,
              refine_steps: int = 8, max_legs: int = 1000
              ) -> tuple[list[FittedLeg], np.ndarray]:
@@ -441,8 +448,12 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         bounded. ``None``: no bound (the farthest feasible waypoint).
     start_margin
         m ≥ 0: every start on ∂G_{i−1} must be at least m inside D_i (B(q_{i−1},
-        r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost), the pair is
-        relaxed to (m/2, c + 1), (m/4, c + 2), then (0, none) for that leg.
+        r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost, floor), the
+        triple is relaxed to (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0)
+        for that leg.
+    min_goal_radius
+        f, the least radius of an intermediate goal set (default
+        ``DEFAULT_GOAL_FLOOR_FACTOR · r_N``; at most half its cap).
     scan_points, refine_steps
         Candidate arc lengths per leg and bisection steps refining the chosen one.
     max_legs
@@ -487,7 +498,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     r_max = DEFAULT_MAX_GOAL_FACTOR * goal_radius if max_goal_radius is None \
         else float(max_goal_radius)
 
-    margin = [0.0, max_leg_cost]  # start margin and cost cap in force (set below)
+    margin = [0.0, max_leg_cost, 0.0]  # start margin, cost cap, goal floor (set below)
     precise = [False]  # True: exact scale bounds (the fast raster found nothing)
 
     def best_placement(q0, r0, q1, rcap, final, any_only=False):
@@ -499,19 +510,22 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             if not rcap > 0:
                 return None
         best = None
-        any_only = any_only and margin[1] is None
+        floor = 0.0 if final else min(margin[2], 0.5 * rcap)
         for gi, grp in enumerate(groups):
             for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
-                                feasibility_only=any_only, start_margin=margin[0],
-                                fast=not precise[0]):
-                if any_only:
+                                feasibility_only=any_only and margin[1] is None,
+                                start_margin=margin[0], fast=not precise[0],
+                                goal_radius_floor=floor):
+                if any_only and margin[1] is None:
                     return ((0.0, grp.indices[0], "any"), pl)
                 score = _score(pl, grp, q0, cost)
                 if margin[1] is not None and not score[0] <= margin[1]:
                     continue
+                if any_only:  # the first acceptable placement proves feasibility
+                    return (score, pl)
                 if best is None or score[0] < best[0][0]:
                     best = (score, pl, rcap)
-        return None if best is None else best[:2] if any_only else best
+        return best
 
     # D(ℓ) ⊂ B(q_i, ℓ·radius(S)) must hold q_{i−1}: |q_i − q_{i−1}| < ℓ_cap·radius(S)
     reach = max(r_max / g.leg.goal_radius * ConvexBody.make(
@@ -521,11 +535,14 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     legs: list[FittedLeg] = []
     waypoints = [q_start]
     q0, r0, s0 = q_start, float(start_radius), 0.0
-    # Where a passage leaves no room, the start margin and the cost cap are relaxed:
-    # (m, c), (m/2, c + 1), (m/4, c + 2), then (0, none).
+    # Where a passage leaves no room, the start margin, the cost cap and the goal floor
+    # are relaxed: (m, c, f), (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0).
     c = max_leg_cost
-    margins = [(start_margin / 2**k, None if c is None else c + k) for k in range(3)]
-    margins.append((0.0, None))
+    f = DEFAULT_GOAL_FLOOR_FACTOR * goal_radius if min_goal_radius is None \
+        else float(min_goal_radius)
+    margins = [(start_margin / 2**k, None if c is None else c + k, f / 2**k)
+               for k in range(3)]
+    margins.append((0.0, None, 0.0))
     while True:
         if len(legs) >= max_legs:
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "

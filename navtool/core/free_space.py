@@ -389,8 +389,10 @@ class FreeSpace2D(FreeSpace):
 
     # -- the certified clearance raster -------------------------------------------
     def clearance_raster(self, seed_point=None):
-        """The certified clearance raster (built on first use; ``seed_point`` picks the
-        free component, default the first point asked about).
+        """The certified clearance raster (:mod:`navtool.core.clearance`).
+
+        Built on first use; ``seed_point`` picks the free component (default the box's
+        centre).
         """
         if self._clearance is None:
             from navtool.core.clearance import ClearanceRaster
@@ -575,8 +577,19 @@ class FreeSpace2D(FreeSpace):
         """The fastest single-point test: a plain function ``(x, y) -> bool``.
 
         Same answer as :meth:`is_free_point`, without the method call overhead; hand it
-        to OMPL's validity checker.
+        to OMPL's validity checker. With the clearance raster built, its certain cells
+        answer and the rest go to the exact test (no point raster is built).
         """
+        if self._clearance is not None:
+            fast, c = self._clearance, self.clearance
+
+            def checker(x: float, y: float) -> bool:
+                status = fast.point_status(x, y, c)
+                if status >= 0:
+                    return bool(status)
+                return bool(self._is_free_exact(np.array([[x, y]]))[0])
+
+            return checker
         if self._raster is None:
             self._build_raster()
         return self._point_fn

@@ -104,14 +104,15 @@ class PlannerSpec:
     """Planner choice: OMPL name, iteration budget and seed (> 0), and leg rules.
 
     ``max_leg_cost`` bounds the expected cost −log g at each leg's start (legs are
-    shortened until it holds); ``start_margin`` is the least distance from the start
-    set to the domain's wall (``None``: derived from the vehicle, see navtool.planning).
+    shortened until it holds; ``None``, the default: legs as long as a domain fits);
+    ``start_margin`` is the least distance from the start set to the domain's wall
+    (``None``: derived from the vehicle, see navtool.planning).
     """
 
     name: str = "rrtstar"
     iterations: int = 20000
     seed: int = 1
-    max_leg_cost: float | None = 3.0
+    max_leg_cost: float | None = None
     start_margin: float | None = None
 
 
