@@ -106,7 +106,8 @@ class PlannerSpec:
     ``max_leg_cost`` bounds the expected cost −log g at each leg's start (legs are
     shortened until it holds; ``None``, the default: legs as long as a domain fits);
     ``start_margin`` is the least distance from the start set to the domain's wall
-    (``None``: derived from the vehicle, see navtool.planning).
+    (``None``: derived from the vehicle, see navtool.planning); ``time_limit`` caps each
+    OMPL run's wall clock (seconds) beside the iteration budget.
     """
 
     name: str = "rrtstar"
@@ -114,6 +115,7 @@ class PlannerSpec:
     seed: int = 1
     max_leg_cost: float | None = None
     start_margin: float | None = None
+    time_limit: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -404,7 +406,7 @@ _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
               "map_origin", "map_cell_size", "geojson", "geojson_origin", "geojson_role"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
-_PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
+_PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin", "time_limit"}
 _LAW = {"margin", "input_cap"}
 
 
@@ -564,7 +566,9 @@ def load_mission(path: str | Path, *, text: str | bytes | None = None) -> Missio
                            ck.positive(pl["max_leg_cost"], "planner.max_leg_cost")
                            if "max_leg_cost" in pl else spec.max_leg_cost,
                            ck.nonnegative(pl["start_margin"], "planner.start_margin")
-                           if "start_margin" in pl else None)
+                           if "start_margin" in pl else None,
+                           ck.positive(pl["time_limit"], "planner.time_limit")
+                           if "time_limit" in pl else spec.time_limit)
 
     # -- law --------------------------------------------------------------------------
     law = LawChoice()

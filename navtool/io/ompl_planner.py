@@ -35,6 +35,7 @@ result, but paths are polylines in position space.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import weakref
@@ -57,6 +58,8 @@ _WIDER: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 #: FMT* draws iterations // _FMT_DIVISOR samples (its sampling also uses iterations).
 _FMT_DIVISOR = 4
+
+log = logging.getLogger(__name__)
 
 _FACTORIES = {
     "rrtconnect": og.RRTConnect,
@@ -90,6 +93,8 @@ class PlannedPath:
         Euclidean length of the polyline.
     turning_radius
         The turning radius passed in (recorded only; see the module docstring).
+    timed_out
+        The time limit stopped a run before its iteration budget (not repeatable).
     """
 
     waypoints: np.ndarray
@@ -98,6 +103,7 @@ class PlannedPath:
     seconds: float
     length: float
     turning_radius: float | None = None
+    timed_out: bool = False
 
 
 def available_planners() -> list[str]:
@@ -106,15 +112,26 @@ def available_planners() -> list[str]:
 
 
 class _Budget:
-    """Termination condition true after ``limit`` evaluations (one per iteration)."""
+    """Termination condition: ``limit`` evaluations (one per iteration), or a deadline.
 
-    def __init__(self, limit: int):
+    True after ``limit`` evaluations, or once ``seconds`` of wall clock have passed
+    (then ``timed_out`` is set).
+    """
+
+    def __init__(self, limit: int, seconds: float = math.inf):
         self.limit = int(limit)
         self.count = 0
+        self.deadline = time.perf_counter() + float(seconds)
+        self.timed_out = False
 
     def __call__(self) -> bool:
         self.count += 1
-        return self.count > self.limit
+        if self.count > self.limit:
+            return True
+        if self.count % 64 == 0 and time.perf_counter() > self.deadline:
+            self.timed_out = True
+            return True
+        return False
 
 
 class _ExactMotion(ob.MotionValidator):
@@ -177,7 +194,8 @@ def _fmt(p: np.ndarray) -> str:
 
 def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
               goal_tolerance: float, turning_radius: float | None = None,
-              max_segment: float | None = None) -> PlannedPath:
+              max_segment: float | None = None, time_limit: float = math.inf,
+              fallback: str | None = "rrtconnect") -> PlannedPath:
     """Plan a collision-free polyline from ``start`` to ``goal`` with OMPL.
 
     Parameters
@@ -201,6 +219,14 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
         Recorded on the result; planning stays in position space.
     max_segment
         If given, segments longer than this are cut into equal pieces.
+    time_limit
+        Wall-clock seconds per planner run, beside the iteration budget (whichever comes
+        first). A run stopped by the clock is not repeatable; ``timed_out`` on the result
+        says so.
+    fallback
+        A planner tried (same budget, same seed) when ``planner`` finds no path, e.g.
+        RRT* in a maze; RRTConnect finds a first path fast and the simplifier shortens
+        it. ``None``: no fallback.
 
     Returns
     -------
@@ -233,8 +259,18 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
         waypoints = np.vstack([start, goal])
         budget_used = 0
     else:
-        waypoints, budget_used = _solve(space, d, start, goal, name, int(iterations),
-                                        int(seed), float(goal_tolerance))
+        try:
+            waypoints, budget_used, timed = _solve(space, d, start, goal, name,
+                                                   int(iterations), int(seed),
+                                                   float(goal_tolerance), time_limit)
+        except PlanningError:
+            if fallback is None or fallback == name:
+                raise
+            log.info("%s found no path; trying %s", name, fallback)
+            waypoints, budget_used, timed = _solve(space, d, start, goal, fallback,
+                                                   int(iterations), int(seed),
+                                                   float(goal_tolerance), time_limit)
+            name = fallback
     if not np.array_equal(waypoints[-1], goal):
         if space.segment_free(waypoints[-1], goal):
             waypoints = np.vstack([waypoints, goal])
@@ -250,7 +286,8 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
     length = float(np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)))
     return PlannedPath(waypoints=waypoints, planner=name, iterations_used=budget_used,
                        seconds=time.perf_counter() - t0, length=length,
-                       turning_radius=turning_radius)
+                       turning_radius=turning_radius,
+                       timed_out=bool(not np.array_equal(start, goal) and timed))
 
 
 def _dedupe(w: np.ndarray) -> np.ndarray:
@@ -278,29 +315,34 @@ def _states(path, d: int) -> np.ndarray:
 
 
 def _solve(space, d: int, start: np.ndarray, goal: np.ndarray, name: str, iterations: int,
-           seed: int, goal_tolerance: float) -> tuple[np.ndarray, int]:
+           seed: int, goal_tolerance: float, time_limit: float = math.inf
+           ) -> tuple[np.ndarray, int, bool]:
     """Plan with the fast (widened) motion check; if that fails, again with the exact one.
 
     The retry makes a passage narrower than 2(c + h) but wider than 2c reachable; it
     costs a second budget only when the first attempt found nothing.
     """
-    waypoints, used, fast = _solve_once(space, d, start, goal, name, iterations, seed,
-                                        goal_tolerance, exact=False)
+    waypoints, used, fast, timed = _solve_once(space, d, start, goal, name, iterations, seed,
+                                               goal_tolerance, False, time_limit)
     if waypoints is None and fast:
-        waypoints, used, _ = _solve_once(space, d, start, goal, name, iterations, seed,
-                                         goal_tolerance, exact=True)
+        waypoints, used, _, timed2 = _solve_once(space, d, start, goal, name, iterations,
+                                                 seed, goal_tolerance, True, time_limit)
+        timed = timed or timed2
     if waypoints is None:
         raise PlanningError(f"no path from {_fmt(start)} to {_fmt(goal)} within "
-                            f"{iterations} iterations of {name}; try more iterations or "
-                            "another planner")
+                            f"{iterations} iterations of {name}"
+                            + (f" (stopped by planner.time_limit = {time_limit:g} s)"
+                               if timed else "")
+                            + "; try more iterations or another planner")
     waypoints[0] = start
-    return waypoints, used
+    return waypoints, used, timed
 
 
 def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
-                iterations: int, seed: int, goal_tolerance: float, exact: bool
-                ) -> tuple[np.ndarray | None, int, bool]:
-    """One OMPL run; returns (waypoints or None, iterations used, fast check used)."""
+                iterations: int, seed: int, goal_tolerance: float, exact: bool,
+                time_limit: float = math.inf
+                ) -> tuple[np.ndarray | None, int, bool, bool]:
+    """One OMPL run: (waypoints or None, iterations used, fast check used, timed out)."""
     ou.RNG.setSeed(seed)
     lo, hi = (np.asarray(v, dtype=float).ravel() for v in space.bounding_box())
     extent = float(np.max(hi - lo))
@@ -325,7 +367,7 @@ def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
         s[k] = float(start[k])
         g[k] = float(goal[k])
     ss.setStartAndGoalStates(s, g, max(goal_tolerance, 1e-9 * extent))
-    budget = _Budget(iterations)
+    budget = _Budget(iterations, time_limit)
     try:
         if name == "prmstar":
             waypoints = _prmstar(ss, si, space, d, start, goal, budget)
@@ -342,7 +384,8 @@ def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
                 waypoints = _states(path, d)
     finally:
         ss.setStateValidityChecker(ob.AllValidStateValidityChecker(si))
-    return waypoints, min(budget.count, iterations), check_space is not None
+    return (waypoints, min(budget.count, iterations), check_space is not None,
+            budget.timed_out)
 
 
 def _prmstar(ss, si, space, d: int, start: np.ndarray, goal: np.ndarray, budget: _Budget

@@ -313,7 +313,8 @@ def _route(mission, space, start, goal, turning):
         try:
             path = plan_path(routed, start, goal, planner=mission.planner.name,
                              iterations=mission.planner.iterations, seed=mission.planner.seed,
-                             goal_tolerance=0.0, turning_radius=turning)
+                             goal_tolerance=0.0, turning_radius=turning,
+                             time_limit=mission.planner.time_limit / 4)
             _log.info("routed with margin %.3g m (%g%% of the diagonal) on top of the "
                       "clearance", frac * diag, 100 * frac)
             return path
