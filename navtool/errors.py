@@ -7,6 +7,8 @@ expected, so the user can fix the input without reading code.
 
 from __future__ import annotations
 
+import signal
+
 __all__ = [
     "NavtoolError",
     "InputError",
@@ -15,6 +17,8 @@ __all__ = [
     "PlanningError",
     "SolverError",
     "TableError",
+    "LimitError",
+    "Interrupted",
 ]
 
 
@@ -66,3 +70,54 @@ class SolverError(NavtoolError, RuntimeError):
 
 class TableError(InputError):
     """A success-function table is missing, corrupted or does not match its metadata."""
+
+
+class LimitError(InputError):
+    """An input exceeds a documented budget (see :mod:`navtool.io.limits`).
+
+    Too many obstacles, map cells, digits, nesting levels or bytes, or a workspace too
+    large for its clearance; the message names the limit and the flag that raises it.
+    """
+
+
+class Interrupted(BaseException):
+    """The process received SIGINT or SIGTERM (raised by the command line's handlers).
+
+    A ``BaseException``, like ``KeyboardInterrupt``: ``except Exception`` does not stop
+    it, while every ``finally`` and ``except BaseException`` cleanup runs (temporary
+    files are removed, see :mod:`navtool.io.atomic`). A command may catch it to save
+    its state, set :attr:`note` (e.g. ``"checkpoint written to run.ckpt"``) and re-raise;
+    the command group then prints ``navtool: interrupted (SIGTERM); <note>`` on stderr
+    and exits with :attr:`exit_code`.
+
+    Parameters
+    ----------
+    signal_number
+        The signal received (``signal.SIGINT`` or ``signal.SIGTERM``).
+    note
+        Optional text appended to the one-line message.
+
+    Attributes
+    ----------
+    exit_code
+        128 + the signal number, the shell's convention: 130 for SIGINT, 143 for SIGTERM.
+    """
+
+    def __init__(self, signal_number: int, note: str | None = None):
+        self.signal_number = int(signal_number)
+        self.exit_code = 128 + self.signal_number
+        self.note = note
+        super().__init__(f"interrupted ({self.signal_name})")
+
+    @property
+    def signal_name(self) -> str:
+        """``"SIGINT"``, ``"SIGTERM"``, … (``"signal N"`` for an unknown number)."""
+        try:
+            return signal.Signals(self.signal_number).name
+        except ValueError:
+            return f"signal {self.signal_number}"
+
+    def message(self) -> str:
+        """The one line the command group prints (without the ``navtool:`` prefix)."""
+        text = f"interrupted ({self.signal_name})"
+        return f"{text}; {self.note}" if self.note else text

@@ -1,14 +1,51 @@
-"""Shared pieces of the command line: consoles, JSON output, progress bars."""
+"""Shared pieces of the command line: consoles, JSON output, progress bars, safe text."""
 
 from __future__ import annotations
 
 import json
 import sys
+import unicodedata
 from contextlib import contextmanager
 
 import click
 
-__all__ = ["console", "err_console", "print_json", "progress_bar", "quiet"]
+__all__ = ["console", "err_console", "print_json", "progress_bar", "quiet", "plain_text",
+           "safe_text"]
+
+
+def plain_text(value: object) -> str:
+    r"""``str(value)`` with every control character made visible, for the terminal.
+
+    Control characters (Unicode category Cc: NUL, ESC, BEL, CR, LF, TAB, DEL, the C1
+    range …), the line and paragraph separators U+2028/U+2029 and the bidirectional
+    overrides and isolates (U+202A–U+202E, U+2066–U+2069, which reorder what the
+    terminal shows) become ``\xNN`` / ``\uNNNN`` escapes, so text read from a file can
+    neither move the cursor, change colours, ring the bell nor split a one-line message.
+    """
+    text = str(value)
+    if text.isprintable():
+        return text
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if unicodedata.category(ch) in ("Cc", "Zl", "Zp") or 0x202A <= code <= 0x202E \
+                or 0x2066 <= code <= 0x2069:
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+def safe_text(value: object) -> str:
+    """Text from a file (names, ids, paths, metadata) made safe for a rich console.
+
+    :func:`plain_text`, then rich markup escaped (``[/]`` prints as itself instead of
+    being read as a closing tag). Every string that does not come from navtool itself
+    goes through this helper before it reaches ``Console.print`` or a rich table.
+    """
+    from rich.markup import escape
+
+    return escape(plain_text(value))
 
 
 def console():

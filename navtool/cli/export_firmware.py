@@ -26,38 +26,55 @@ __all__ = ["export_firmware", "write_directory_atomically"]
 def write_directory_atomically(files: dict[str, str], output: Path) -> None:
     """Write ``files`` into ``output`` so that no file is ever half written.
 
+    The files are written into a temporary folder ``.NAME.*`` beside ``output`` first; a
+    new ``output`` is that folder renamed (with the usual permissions, 0777 & ~umask),
+    an existing one receives the files by atomic renames, done with SIGINT/SIGTERM held
+    back so an interruption leaves either all old or all new files. The temporary
+    folder is removed on every exit, :class:`navtool.errors.Interrupted` included.
+
     Raises
     ------
     navtool.errors.InputError
-        ``output`` exists and is not a directory, or cannot be written.
+        ``output`` breaks the output rule of :mod:`navtool.io.outputs`, or cannot be
+        written.
     """
     from navtool.errors import InputError
+    from navtool.io.atomic import current_umask, signals_deferred
+    from navtool.io.outputs import check_output_folder
 
-    output = Path(output)
-    if output.exists() and not output.is_dir():
-        raise InputError("exists and is not a directory", file=str(output))
+    output = check_output_folder(output, option="-o", names=files)
     parent = output.parent if output.parent != Path("") else Path(".")
+    umask = current_umask()
+    staging: Path | None = None
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=parent))
-    except OSError as exc:
-        raise InputError(f"cannot write here ({exc.strerror})", file=str(output)) from None
-    try:
-        for name, text in files.items():
-            path = staging / name
-            with open(path, "w", encoding="ascii", newline="\n") as fh:
-                fh.write(text)
-                fh.flush()
-                os.fsync(fh.fileno())
-        if not output.exists():
-            os.rename(staging, output)
-            return
-        for name in files:
-            os.replace(staging / name, output / name)
-    except OSError as exc:
-        raise InputError(f"cannot write ({exc.strerror})", file=str(output)) from None
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            with signals_deferred():
+                staging = Path(tempfile.mkdtemp(prefix=f".{output.name}.", dir=parent))
+        except OSError as exc:
+            raise InputError(f"cannot write here ({exc.strerror})", file=str(output)) \
+                from None
+        try:
+            for name, text in files.items():
+                path = staging / name
+                with open(path, "w", encoding="ascii", newline="\n") as fh:
+                    fh.write(text)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.chmod(path, 0o666 & ~umask)
+            os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes 0700 folders
+            with signals_deferred():
+                if not output.exists():
+                    os.rename(staging, output)
+                    staging = None
+                else:
+                    for name in files:
+                        os.replace(staging / name, output / name)
+        except OSError as exc:
+            raise InputError(f"cannot write ({exc.strerror})", file=str(output)) from None
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 @click.command("export-firmware")
@@ -69,14 +86,20 @@ def write_directory_atomically(files: dict[str, str], output: Path) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the figures as JSON.")
 @click.option("--no-measure", is_flag=True,
               help="Do not compile to measure code size and time per step.")
+@click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Catalog folder (default: $NAVTOOL_TABLES or the shipped "
+                                 "tables/).")
 def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: bool,
-                    no_measure: bool) -> None:
+                    no_measure: bool, tables_dir: Path | None) -> None:
     """Write the controller of PLAN as C99 (no heap, no I/O, tables in flash)."""
+    from navtool.cli.common import quiet
     from navtool.firmware.figures import firmware_figures
-    from navtool.firmware.generate import generate_firmware
+    from navtool.firmware.generate import OUTPUT_FILES, generate_firmware
+    from navtool.io.outputs import check_output_folder
     from navtool.io.plan_file import load_placed_legs, plan_sha256
 
-    plan_data, _model, rate, legs = load_placed_legs(plan)
+    check_output_folder(output, option="-o", names=OUTPUT_FILES)
+    plan_data, _model, rate, legs = load_placed_legs(plan, tables_dir)
     mission = plan_data.get("mission", {})
     name = mission.get("name") if isinstance(mission, dict) else None
     note = f"plan {plan.name}, sha256 {plan_sha256(plan)[:16]}"
@@ -91,7 +114,8 @@ def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: boo
 
         print_json(fig)
         return
-    _print_figures(fig)
+    if not quiet():
+        _print_figures(fig)
 
 
 def _print_figures(fig: dict) -> None:

@@ -2,7 +2,10 @@
 
 Heavy modules are imported inside the commands, so ``navtool --help`` is instant.
 Every :class:`navtool.errors.NavtoolError` becomes a one-line message and exit code 1;
-bad arguments exit 2 (click's usage errors).
+bad arguments exit 2 (click's usage errors). SIGINT and SIGTERM raise
+:class:`navtool.errors.Interrupted` while a command runs (:mod:`navtool.cli.signals`):
+cleanups run, one line ``navtool: interrupted (SIGTERM)`` goes to stderr and the exit
+code is 130 (SIGINT) or 143 (SIGTERM) — never click's "Aborted!" and exit 1.
 """
 
 from __future__ import annotations
@@ -13,19 +16,25 @@ import sys
 import click
 
 from navtool import __version__
-from navtool.errors import NavtoolError
+from navtool.cli.common import plain_text
+from navtool.cli.signals import raise_on_signals
+from navtool.errors import Interrupted, NavtoolError
 
 __all__ = ["cli"]
 
 
 class _Group(click.Group):
-    """A group that turns navtool's errors into clean one-line failures."""
+    """A group that turns navtool's errors and signals into clean one-line failures."""
 
     def invoke(self, ctx: click.Context):
-        try:
-            return super().invoke(ctx)
-        except NavtoolError as exc:
-            raise click.ClickException(str(exc)) from None
+        with raise_on_signals():
+            try:
+                return super().invoke(ctx)
+            except NavtoolError as exc:
+                raise click.ClickException(plain_text(exc)) from None
+            except Interrupted as exc:
+                click.echo(f"navtool: {plain_text(exc.message())}", err=True)
+                raise click.exceptions.Exit(exc.exit_code) from None
 
 
 class _LazyGroup(_Group):

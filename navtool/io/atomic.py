@@ -1,35 +1,87 @@
-"""Write files whole or not at all: a temporary file beside the target, then a rename."""
+"""Write files whole or not at all: a temporary file beside the target, then a rename.
+
+Every file navtool writes goes through :func:`atomic_write`, which also applies the
+output rule of :mod:`navtool.io.outputs` (a symbolic link is followed and the file it
+points to is replaced; an existing target that is not a regular file is refused). On
+any exception — including :class:`navtool.errors.Interrupted` from SIGINT/SIGTERM — the
+temporary file is removed and the target is left as it was.
+"""
 
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_write", "atomic_write_text", "atomic_write_bytes"]
+from navtool.errors import InputError
+from navtool.io.outputs import resolve_output
+
+__all__ = ["atomic_write", "atomic_write_text", "atomic_write_bytes", "current_umask",
+           "signals_deferred"]
+
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM back for a few statements; deliver them on exit.
+
+    Used between creating a temporary file and recording its name for cleanup, and
+    around the final rename, so an interruption never leaves a temporary file behind.
+    """
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def current_umask() -> int:
+    """The process umask (read without changing it for longer than one call)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
 
 
 def atomic_write(path: str | Path, writer: Callable[[Path], None]) -> None:
     """Call ``writer(tmp_path)`` to fill a temporary file, then rename it onto ``path``.
 
-    On any exception the temporary file is removed and ``path`` is left as it was.
+    Raises
+    ------
+    navtool.errors.InputError
+        The target exists and is not a regular file, or its folder cannot be created or
+        written (one line naming the file and the reason, e.g. "Permission denied").
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
+    target = resolve_output(path)
+    umask = current_umask()
+    tmp_path: Path | None = None
     try:
-        writer(tmp_path)
-        # mkstemp makes 0600 files; give the result the usual permissions
-        os.chmod(tmp_path, 0o666 & ~umask)
-        os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with signals_deferred():
+                fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                            dir=target.parent)
+                tmp_path = Path(name)
+            os.close(fd)
+        except OSError as exc:
+            raise InputError(f"cannot write into folder {target.parent}: "
+                             f"{exc.strerror or exc}", file=str(path)) from None
+        try:
+            writer(tmp_path)
+            # mkstemp makes 0600 files; give the result the usual permissions
+            os.chmod(tmp_path, 0o666 & ~umask)
+            with signals_deferred():
+                os.replace(tmp_path, target)
+                tmp_path = None
+        except OSError as exc:
+            raise InputError(f"cannot write: {exc.strerror or exc}", file=str(path)) \
+                from None
+    finally:
+        if tmp_path is not None:
+            tmp_path.unlink(missing_ok=True)
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
