@@ -253,7 +253,7 @@ def test_missing_catalog(tmp_path):
 def test_missing_mission_file(tmp_path):
     out = tmp_path / "plan.json"
     r = run("plan", tmp_path / "absent.toml", "-o", out)
-    assert_clean_failure(r, out, "absent.toml", "cannot read mission file")
+    assert_clean_failure(r, out, "absent.toml", "mission file not found")
 
 
 # ----------------------------------------------------------------- bad arguments

@@ -65,7 +65,7 @@ def test_eval_bad_points_file(tmp_path, table_file, content, message):
 def test_show_json_and_plot(tmp_path, table_file):
     r = run("tables", "show", table_file, "--json")
     assert r.exit_code == 0
-    assert json.loads(r.output)["format"] == "navtool.table/1"
+    assert json.loads(r.output)["format"] == "navtool.table/2"
     png = tmp_path / "t.png"
     r = run("tables", "show", table_file, "--plot", png)
     assert r.exit_code == 0 and png.stat().st_size > 1000

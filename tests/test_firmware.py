@@ -837,19 +837,28 @@ def _write_plan(tmp: Path, legs: list[PlacedTable], rate: float, name: str) -> P
             entries.append(CatalogEntry(t.id, f"{t.id}.npz", shas[t.id], t.leg, 32, 0, None))
     Catalog(tables, entries).write()
     plan_legs = []
+    # the mission starts at the first domain's centre (the canonical origin), G₀ small
+    first = np.asarray(legs[0].transform.offset, dtype=float)
+    start_state = list(map(float, first))
+    if legs[0].model.name == "dubins":
+        start_state.append(float(legs[0].transform.angle))
     for i, placed in enumerate(legs):
         dom = placed.domain()
         c, r = placed.goal()
-        start = legs[i - 1].goal() if i else (c, r)
+        start = legs[i - 1].goal() if i else (first, 0.05 * placed.transform.scale)
         plan_legs.append({
+            "index": i + 1,
             "start": {"center": list(map(float, start[0])), "radius": float(start[1])},
             "goal": {"center": list(map(float, c)), "radius": float(r)},
             "domain": dom.to_json(),
             "table": {"id": placed.table.id, "sha256": shas[placed.table.id],
                       "transform": placed.transform.to_json()},
         })
+    waypoints = [list(map(float, first))] + [leg["goal"]["center"] for leg in plan_legs]
     plan = {"format": PLAN_FORMAT, "vehicle": vehicle_to_json(legs[0].model, rate),
-            "mission": {"name": name}, "waypoints": [], "legs": plan_legs}
+            "mission": {"file": "synthetic.toml", "sha256": "0" * 64, "name": name},
+            "start": start_state, "goal": dict(plan_legs[-1]["goal"]),
+            "waypoints": waypoints, "legs": plan_legs}
     path = tmp / "plan.json"
     write_plan(plan, path)
     return path
@@ -909,6 +918,6 @@ def test_command_errors_exit_cleanly(tmp_path, monkeypatch):
     blocker.write_text("x")
     res = runner.invoke(cli, ["export-firmware", str(plan), "-o", str(blocker),
                               "--no-measure"])
-    assert res.exit_code == 1 and "not a directory" in res.output
+    assert res.exit_code == 1 and "not a folder" in res.output
     assert blocker.read_text() == "x"
     assert not list(tmp_path.glob(".file.*"))  # no staging folder left behind

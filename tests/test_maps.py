@@ -250,7 +250,7 @@ def test_broken_yaml(tmp_path, edit, field):
 
 
 def test_missing_files(tmp_path):
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="file not found"):
         load_nav2_map(tmp_path / "none.yaml")
     with pytest.raises(InputError, match="unknown map type"):
         load_map(tmp_path / "x.png")

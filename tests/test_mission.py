@@ -157,9 +157,9 @@ BAD = [
     ("bounds = [[0.0, 0.0], [10.0, 10.0]]\n", "", "workspace.bounds", "missing"),
     ("clearance = 0.05", "clearance = -1", "workspace.clearance", ">= 0"),
     ('name = "rrtstar"', 'name = "astar"', "planner.name", "unknown planner"),
-    ("iterations = 200", "iterations = 0", "planner.iterations", ">= 1"),
+    ("iterations = 200", "iterations = 0", "planner.iterations", "from 1 to"),
     ("iterations = 200", "iterations = 2.5", "planner.iterations", "integer"),
-    ("seed = 1", "seed = 0", "planner.seed", ">= 1"),
+    ("seed = 1", "seed = 0", "planner.seed", "from 1 to 4294967295"),
     ("clearance = 0.05", 'clearance = 0.05\nmap_cell_size = 2.0', "workspace.map_cell_size",
      "only allowed"),
     ('model = "single-integrator"', 'model = "dubins"\nspeed = 0.02', "mission.start",
@@ -187,7 +187,7 @@ def test_malformed_toml_names_line(tmp_path):
     p = write(tmp_path, BASE.replace("sigma = 0.5", "sigma = = 0.5"))
     with pytest.raises(FormatError, match=r"malformed TOML.*line 11"):
         load_mission(p)
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="mission file not found"):
         load_mission(tmp_path / "missing.toml")
 
 

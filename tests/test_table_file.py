@@ -6,7 +6,7 @@ import pytest
 from conftest import annulus_table
 
 from navtool.errors import TableError
-from navtool.io.table_file import load_table, save_table, table_bytes
+from navtool.io.table_file import load_table, save_table, table_bytes, table_sha256
 
 
 def test_roundtrip_is_exact_in_float32_and_deterministic(tmp_path):
@@ -16,7 +16,7 @@ def test_roundtrip_is_exact_in_float32_and_deterministic(tmp_path):
     back = load_table(p, expected_sha256=digest)
     assert np.array_equal(back.g, t.g.astype(np.float32).astype(np.float64))
     assert back.leg == t.leg and back.grid == t.grid and back.id == t.id
-    assert back.content_sha256() == digest
+    assert table_sha256(back) == digest == back.meta["sha256"]
     assert table_bytes(t) == table_bytes(annulus_table(32))
     assert p.read_bytes() == table_bytes(t)
 
@@ -73,7 +73,7 @@ def test_corrupted_truncated_and_mismatched_files_are_rejected(tmp_path):
         return out.getvalue()
 
     _rewrite(good, other, "meta.npy", refmt)
-    with pytest.raises(TableError, match="meta.format: expected 'navtool.table/1'"):
+    with pytest.raises(TableError, match="meta.format: expected 'navtool.table/2'"):
         load_table(other)
     assert load_table(good, digest).id == t.id
 

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, quiet
+from navtool.cli.common import console, err_console, print_json, quiet, safe_text
+from navtool.io import limits as _limits
 
 __all__ = ["plan"]
 
@@ -21,15 +22,37 @@ __all__ = ["plan"]
 @click.option("--json", "as_json", is_flag=True, help="Print the plan as JSON on stdout.")
 @click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Catalog folder (default: the shipped tables/).")
+@click.option("--max-obstacles", type=click.IntRange(min=0), show_default=True,
+              default=_limits.MAX_OBSTACLES, help="Budget: explicit obstacles in the mission.")
+@click.option("--max-map-cells", type=click.IntRange(min=1), show_default=True,
+              default=_limits.MAX_MAP_CELLS, help="Budget: cells (rows × columns) of the map.")
+@click.option("--max-extent-ratio", type=click.FloatRange(min=1.0), show_default=True,
+              default=_limits.MAX_EXTENT_RATIO,
+              help="Budget: workspace extent over clearance (OMPL's motion-check work).")
+@click.option("--max-memory", type=click.IntRange(min=1), show_default=True,
+              default=_limits.MAX_MEMORY_BYTES,
+              help="Budget: bytes of memory planning may need (estimated up front).")
 def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
-         tables_dir: Path | None) -> None:
-    """Plan MISSION (a navtool.mission/1 TOML file)."""
+         tables_dir: Path | None, max_obstacles: int, max_map_cells: int,
+         max_extent_ratio: float, max_memory: int) -> None:
+    """Plan MISSION (a navtool.mission/1 TOML file).
+
+    Budgets (docs/hostile-input.md) are checked when the mission is read; beyond one
+    the mission is refused with one line naming the limit and its flag.
+    """
     from navtool.io.catalog_file import Catalog
     from navtool.io.mission import load_mission
+    from navtool.io.outputs import check_output
     from navtool.io.plan_file import write_plan
     from navtool.planning import plan_mission
 
-    m = load_mission(mission)
+    out = output or Path(mission.stem + ".plan.json")
+    check_output(out, option="-o", inputs=[mission])
+    if plot is not None:
+        check_output(plot, option="--plot", inputs=[mission, out], image=True)
+    limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
+                            max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
+    m = load_mission(mission, limits)
     catalog = Catalog.open(tables_dir)
     from navtool.errors import GeometryError, PlanningError
 
@@ -44,7 +67,6 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     except (PlanningError, GeometryError) as exc:
         # like every other failure, say which mission it is about
         raise type(exc)(f"{mission}: {exc}") from None
-    out = output or Path(mission.stem + ".plan.json")
     write_plan(result.plan, out)
     if plot is not None:
         from navtool.io.pictures import draw_plan
@@ -62,7 +84,7 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
     from rich.table import Table as RichTable
 
     p = result.plan
-    t = RichTable(title=f"{p['mission']['name'] or p['mission']['file']}: "
+    t = RichTable(title=f"{safe_text(p['mission']['name'] or p['mission']['file'])}: "
                         f"{len(p['legs'])} legs")
     for col in ("leg", "from", "to", "goal r", "domain (semi-axes, p, angle)", "table",
                 "E[cost] = −log g"):
@@ -76,7 +98,7 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
         shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f", p={dom['exponent']:g}"
         if "angle" in dom:
             shape += f", {dom['angle']:.2f} rad"
-        tab = leg["table"]["id"]
+        tab = safe_text(leg["table"]["id"])
         if "kappa_ratio" in leg["table"]:
             tab += f" (κ×{leg['table']['kappa_ratio']:.2f})"
         cost = leg.get("expected_cost")
@@ -86,4 +108,4 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
     c = console()
     c.print(t)
     c.print(f"OMPL {result.ompl_seconds:.2f} s, domain fitting {result.fitting_seconds:.2f} s; "
-            f"wrote {out}" + (f" and {plot}" if plot else ""))
+            f"wrote {safe_text(out)}" + (f" and {safe_text(plot)}" if plot else ""))

@@ -158,7 +158,12 @@ class Table:
         return str(self.meta.get("id", "unnamed"))
 
     def content_sha256(self) -> str:
-        """sha256 of the arrays as stored in a table file (float32 LE, g then control)."""
+        """sha256 of the arrays alone (float32 LE, g then control): equal numbers.
+
+        Used to share identical tables (e.g. in firmware). The hash that files, the
+        catalog and plans record is :func:`navtool.io.table_file.table_sha256`, which
+        covers the metadata too.
+        """
         h = hashlib.sha256()
         for arr in (self.g, self.control):
             h.update(np.ascontiguousarray(arr, dtype="<f4").tobytes())

@@ -1,14 +1,17 @@
 """The table catalog on disk: ``tables/catalog.json`` plus one ``.npz`` per table.
 
 ``catalog.json`` (format ``navtool.catalog/1``) lists for every table its id, file name,
-the sha256 of its arrays, its canonical leg, resolution and estimated error. Tables are
-loaded lazily, each checked against the hash the catalog records.
+its content hash (sha256 of the metadata and the arrays, see
+:func:`navtool.io.table_file.table_sha256`), its canonical leg, resolution and estimated
+error. Tables are loaded lazily, each checked against the hash the catalog records and
+against the catalog's id and leg.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +19,11 @@ from navtool.core.catalog import TableSpec, geometry_key, nearest_kappa
 from navtool.core.tables import CanonicalLeg, Table
 from navtool.errors import FormatError, TableError
 from navtool.io.atomic import atomic_write_text
-from navtool.io.table_file import load_table
+from navtool.io.reading import parse_json, quoted, read_capped
+from navtool.io.table_file import TABLE_ID, canonical_leg_from_json, load_table
+
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+_FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,250}\.npz")
 
 __all__ = ["CATALOG_FORMAT", "CatalogEntry", "Catalog", "default_tables_dir"]
 
@@ -61,44 +68,59 @@ class Catalog:
 
     @classmethod
     def open(cls, directory: str | Path | None = None) -> Catalog:
-        """Read and validate ``catalog.json`` of ``directory`` (default: shipped tables)."""
+        """Read and validate ``catalog.json`` of ``directory`` (default: shipped tables).
+
+        Every entry's id, file name (a plain ``.npz`` name in the folder), sha256 (64
+        lowercase hex digits), canonical leg and resolution is checked; ids are unique.
+        """
         directory = Path(directory) if directory is not None else default_tables_dir()
         path = directory / "catalog.json"
-        if not path.is_file():
+        if not (path.exists() or path.is_symlink()):
             raise FormatError(
                 "catalog not found (run `navtool tables build`)", file=str(path)
             )
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise FormatError(f"not valid JSON ({exc})", file=str(path)) from None
+        data = parse_json(read_capped(path, "catalog"), path, "catalog")
         if not isinstance(data, dict) or data.get("format") != CATALOG_FORMAT:
             raise FormatError(f"expected {CATALOG_FORMAT!r}", file=str(path), field="format")
         tables = data.get("tables")
         if not isinstance(tables, list):
             raise FormatError("expected a list", file=str(path), field="tables")
         entries = []
+        seen: set[str] = set()
         for i, item in enumerate(tables):
             where = f"tables[{i}]"
-            try:
-                entries.append(
-                    CatalogEntry(
-                        id=str(item["id"]),
-                        file=str(item["file"]),
-                        sha256=str(item["sha256"]),
-                        leg=CanonicalLeg.from_json(item["leg"]),
-                        cells=int(item["cells"]),
-                        heading_cells=int(item.get("heading_cells", 0)),
-                        error_estimate=(
-                            None if item.get("error_estimate") is None
-                            else float(item["error_estimate"])
-                        ),
-                    )
-                )
-            except (KeyError, TypeError, ValueError) as exc:
-                raise FormatError(f"invalid entry ({exc})", file=str(path), field=where) from None
-            if "/" in entries[-1].file or entries[-1].file.startswith("."):
-                raise FormatError("file must be a plain name", file=str(path), field=where)
+
+            def fail(field: str, message: str, where=where) -> FormatError:
+                return FormatError(message, file=str(path),
+                                   field=f"{where}.{field}" if field else where)
+
+            if not isinstance(item, dict):
+                raise fail("", "expected an object")
+            ident = item.get("id")
+            if not isinstance(ident, str) or not TABLE_ID.fullmatch(ident):
+                raise fail("id", f"expected a table id, got {quoted(ident, 40)}")
+            if ident in seen:
+                raise fail("id", f"duplicate id {ident!r}")
+            seen.add(ident)
+            file = item.get("file")
+            if not isinstance(file, str) or not _FILE_NAME.fullmatch(file):
+                raise fail("file", "expected a plain .npz file name in the catalog folder, "
+                           f"got {quoted(file, 40)}")
+            sha = item.get("sha256")
+            if not isinstance(sha, str) or not _HEX64.fullmatch(sha):
+                raise fail("sha256", "expected 64 lowercase hex digits")
+            leg = canonical_leg_from_json(
+                item.get("leg"), lambda f, m, fail=fail: fail(f"leg.{f}" if f else "leg", m))
+            cells, heading = item.get("cells"), item.get("heading_cells", 0)
+            for key, value, low in (("cells", cells, 1), ("heading_cells", heading, 0)):
+                if isinstance(value, bool) or not isinstance(value, int) \
+                        or not low <= value <= 1_000_000:
+                    raise fail(key, f"expected an integer from {low} to 1000000")
+            err = item.get("error_estimate")
+            if err is not None and (isinstance(err, bool) or not isinstance(err, int | float)):
+                raise fail("error_estimate", "expected a number or null")
+            entries.append(CatalogEntry(ident, file, sha, leg, cells, heading,
+                                        None if err is None else float(err)))
         return cls(directory, entries)
 
     def write(self) -> None:
@@ -125,7 +147,12 @@ class Catalog:
                 file=str(self.directory / "catalog.json"),
             )
         if table_id not in self._cache:
-            self._cache[table_id] = load_table(self.directory / entry.file, entry.sha256)
+            table = load_table(self.directory / entry.file, entry.sha256)
+            if table.id != entry.id or table.leg != entry.leg:
+                raise TableError(f"table file {entry.file} holds {table.id!r} on another "
+                                 f"leg than the catalog's entry {entry.id!r}",
+                                 file=str(self.directory / "catalog.json"))
+            self._cache[table_id] = table
         return self._cache[table_id]
 
     def shapes(self, model: str, dim: int) -> list[CanonicalLeg]:

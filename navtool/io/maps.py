@@ -52,9 +52,10 @@ from pathlib import Path
 import numpy as np
 import shapely
 import shapely.affinity
-import yaml
 
 from navtool.errors import FormatError, InputError
+from navtool.io.limits import MAX_ABS_COORDINATE, MAX_MAP_CELLS, Limits
+from navtool.io.reading import parse_yaml, quoted, read_capped
 
 __all__ = [
     "FREE",
@@ -68,6 +69,7 @@ __all__ = [
     "load_movingai_scen",
     "load_map",
     "movingai_cell_center",
+    "blocked_runs",
     "blocked_rectangles",
     "occupancy_to_geometry",
 ]
@@ -184,15 +186,24 @@ class MovingAIScenario:
 
 # ----------------------------------------------------------------------------- PGM
 _PGM_TOKEN = re.compile(rb"\s*(?:#[^\n]*\n\s*)*(\S+)")
+_HEADER_DIGITS = 9  # width, height and maxval of a PGM or MovingAI header: < 10**9
 
 
-def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
+def _image_cap(max_cells: int) -> int:
+    """Bytes a PGM of ``max_cells`` pixels may take: P2 ≤ 16 bytes per value, + header."""
+    return 16 * int(max_cells) + 2**16
+
+
+def read_pgm(path: str | Path, max_cells: int = MAX_MAP_CELLS) -> tuple[np.ndarray, int]:
     """Read a binary (P5) or plain (P2) PGM image.
 
     Parameters
     ----------
     path
         The image file.
+    max_cells
+        Largest width × height accepted (checked on the header, before the pixels are
+        decoded); the file itself is read with a cap of 16 bytes per allowed pixel.
 
     Returns
     -------
@@ -206,13 +217,11 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
     ------
     InputError
         Missing file, bad magic or header, or pixel data of the wrong size.
+    LimitError
+        More pixels than ``max_cells``, or a file larger than its cap.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read PGM image: {exc.strerror or exc}", file=str(path)) \
-            from exc
+    raw = read_capped(path, "PGM image", _image_cap(max_cells))
     magic = raw[:2]
     if magic not in (b"P5", b"P2"):
         raise FormatError(f"not a PGM image: magic {magic!r}, expected b'P5' or b'P2'",
@@ -225,9 +234,10 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
             raise FormatError(f"truncated PGM header: missing {name}", file=str(path),
                               field="header")
         token = m.group(1)
-        if not token.isdigit():
-            raise FormatError(f"bad PGM header: {name} {token[:20]!r} is not a positive "
-                              "integer", file=str(path), field="header")
+        if not token.isdigit() or len(token) > _HEADER_DIGITS:
+            raise FormatError(f"bad PGM header: {name} {quoted(token, 20)} is not a positive "
+                              f"integer of at most {_HEADER_DIGITS} digits", file=str(path),
+                              field="header")
         header.append(int(token))
         pos = m.end()
     width, height, maxval = header
@@ -237,6 +247,8 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
     if not 1 <= maxval <= 65535:
         raise FormatError(f"bad PGM header: maxval {maxval} not in 1..65535",
                           file=str(path), field="header")
+    Limits(max_map_cells=max_cells).check_map_cells(height, width, file=str(path),
+                                                     field="header")
     n = width * height
     if magic == b"P5":
         if pos >= len(raw) or raw[pos:pos + 1] not in (b" ", b"\t", b"\n", b"\r"):
@@ -260,14 +272,17 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
         if len(tokens) != n:
             raise FormatError(f"plain PGM has {len(tokens)} values, expected {n} for "
                               f"{width}x{height}", file=str(path), field="data")
-        try:
-            img = np.array([int(t) for t in tokens], dtype=np.int64)
-        except ValueError as exc:
-            raise FormatError("plain PGM holds a non-integer value", file=str(path),
-                              field="data") from exc
-        if img.min() < 0:
-            raise FormatError("plain PGM holds a negative value", file=str(path),
-                              field="data")
+        bad = next((t for t in tokens if not t.isdigit() or len(t) > 5), None)
+        if bad is not None:
+            if bad[:1] == b"-" and bad[1:].isdigit():
+                raise FormatError("plain PGM holds a negative value", file=str(path),
+                                  field="data")
+            if not bad.isdigit():
+                raise FormatError(f"plain PGM holds a non-integer value {quoted(bad, 20)}",
+                                  file=str(path), field="data")
+            raise FormatError(f"PGM pixel value {quoted(bad.decode(), 20)} exceeds maxval "
+                              f"{maxval}", file=str(path), field="data")
+        img = np.array([int(t) for t in tokens], dtype=np.int64)
         img = img.astype(np.uint16) if img.max() <= 65535 else img
     if int(img.max()) > maxval:
         raise FormatError(f"PGM pixel value {int(img.max())} exceeds maxval {maxval}",
@@ -276,14 +291,30 @@ def read_pgm(path: str | Path) -> tuple[np.ndarray, int]:
 
 
 # ---------------------------------------------------------------------------- Nav2
-def _yaml_number(doc: dict, key: str, path: Path) -> float:
-    value = doc[key]
+# What ROS reads as a double (yaml-cpp: a decimal number with an optional exponent).
+# PyYAML follows YAML 1.1, where a float needs a dot: it returns ``1e-1`` as a string.
+_ROS_FLOAT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+
+
+def _yaml_float(value, path: Path, field: str) -> float:
+    """A finite number from a YAML scalar, numeric strings read as ROS reads them."""
+    if isinstance(value, str) and len(value) <= 40 and _ROS_FLOAT.fullmatch(value.strip()):
+        value = float(value.strip())
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"expected a number, got {value!r}", file=str(path), field=key)
+        raise InputError(f"expected a number, got {quoted(value)}", file=str(path),
+                         field=field)
+    if isinstance(value, int) and abs(value) > MAX_ABS_COORDINATE:
+        raise InputError(f"expected a number of magnitude at most {MAX_ABS_COORDINATE:g}",
+                         file=str(path), field=field)
     value = float(value)
-    if not math.isfinite(value):
-        raise InputError(f"expected a finite number, got {value}", file=str(path), field=key)
+    if not math.isfinite(value) or abs(value) > MAX_ABS_COORDINATE:
+        raise InputError(f"expected a finite number of magnitude at most "
+                         f"{MAX_ABS_COORDINATE:g}, got {value}", file=str(path), field=field)
     return value
+
+
+def _yaml_number(doc: dict, key: str, path: Path) -> float:
+    return _yaml_float(doc[key], path, key)
 
 
 def _classify_nav2(img: np.ndarray, maxval: int, mode: str, negate: bool,
@@ -303,8 +334,8 @@ def _classify_nav2(img: np.ndarray, maxval: int, mode: str, negate: bool,
     return out
 
 
-def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
-                  ) -> OccupancyGrid:
+def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None,
+                  max_cells: int = MAX_MAP_CELLS) -> OccupancyGrid:
     """Read a Nav2 / ROS map_server map (YAML metadata + PGM image).
 
     Parameters
@@ -313,6 +344,8 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
         The ``.yaml`` file; ``image`` is resolved relative to it.
     origin
         Override of the YAML ``origin``: (x, y) or (x, y, yaw).
+    max_cells
+        Largest number of cells (see :func:`read_pgm`).
 
     Returns
     -------
@@ -326,45 +359,34 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
         order, unknown ``mode``, malformed image.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read map file: {exc.strerror or exc}", file=str(path)) \
-            from exc
-    except UnicodeDecodeError as exc:
-        raise FormatError("map YAML is not UTF-8 text", file=str(path)) from exc
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise FormatError(f"malformed YAML: {' '.join(str(exc).split())}",
-                          file=str(path)) from exc
+    doc = parse_yaml(read_capped(path, "map YAML"), path, "map YAML")
     if not isinstance(doc, dict):
         raise FormatError("map YAML must be a mapping of keys (image, resolution, origin, "
                           "...)", file=str(path))
     unknown = sorted(set(map(str, doc)) - _NAV2_KEYS)
     if unknown:
-        raise InputError(f"unknown key {unknown[0]!r}; expected some of "
-                         f"{', '.join(sorted(_NAV2_KEYS))}", file=str(path), field=unknown[0])
+        raise InputError(f"unknown key {quoted(unknown[0])}; expected some of "
+                         f"{', '.join(sorted(_NAV2_KEYS))}", file=str(path),
+                         field=quoted(unknown[0], 40).strip("'"))
     for key in _NAV2_REQUIRED:
         if key not in doc:
             raise InputError("missing required key", file=str(path), field=key)
     image = doc["image"]
     if not isinstance(image, str) or not image:
-        raise InputError(f"expected an image file name, got {image!r}", file=str(path),
-                         field="image")
+        raise InputError(f"expected an image file name, got {quoted(image)}",
+                         file=str(path), field="image")
+    if len(image) > 4096 or "\0" in image:
+        raise InputError(f"expected an image file name, got {quoted(image)}",
+                         file=str(path), field="image")
     resolution = _yaml_number(doc, "resolution", path)
     if resolution <= 0:
         raise InputError(f"expected a resolution > 0, got {resolution}", file=str(path),
                          field="resolution")
     org = doc["origin"]
     if not isinstance(org, list) or len(org) != 3:
-        raise InputError(f"expected [x, y, yaw], got {org!r}", file=str(path), field="origin")
-    org_vals = []
-    for k, v in enumerate(org):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise InputError(f"expected a finite number, got {v!r}", file=str(path),
-                             field=f"origin[{k}]")
-        org_vals.append(float(v))
+        raise InputError(f"expected [x, y, yaw], got {quoted(org)}", file=str(path),
+                         field="origin")
+    org_vals = [_yaml_float(v, path, f"origin[{k}]") for k, v in enumerate(org)]
     occ_t = _yaml_number(doc, "occupied_thresh", path)
     free_t = _yaml_number(doc, "free_thresh", path)
     if not 0.0 <= free_t < occ_t <= 1.0:
@@ -373,11 +395,14 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
     negate = doc.get("negate", 0)
     if isinstance(negate, bool):
         negate = int(negate)
-    if negate not in (0, 1):
-        raise InputError(f"expected 0 or 1, got {negate!r}", file=str(path), field="negate")
+    if isinstance(negate, str) and negate.strip() in ("0", "1"):
+        negate = int(negate.strip())
+    if not isinstance(negate, int) or negate not in (0, 1):
+        raise InputError(f"expected 0 or 1, got {quoted(negate)}", file=str(path),
+                         field="negate")
     mode = doc.get("mode", "trinary")
-    if mode not in ("trinary", "scale", "raw"):
-        raise InputError(f"expected 'trinary', 'scale' or 'raw', got {mode!r}",
+    if not isinstance(mode, str) or mode not in ("trinary", "scale", "raw"):
+        raise InputError(f"expected 'trinary', 'scale' or 'raw', got {quoted(mode)}",
                          file=str(path), field="mode")
     if origin is not None:
         if len(origin) == 2:
@@ -385,13 +410,13 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
         else:
             org_vals = [float(v) for v in origin]
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
-    if not image_path.is_file():
+    if not (image_path.exists() or image_path.is_symlink()):
         raise InputError(f"image file {image_path} does not exist", file=str(path),
                          field="image")
     if image_path.suffix.lower() not in (".pgm", ".pnm"):
         raise InputError(f"only PGM images are supported, got {image_path.name}",
                          file=str(path), field="image")
-    img, maxval = read_pgm(image_path)
+    img, maxval = read_pgm(image_path, max_cells=max_cells)
     cells = _classify_nav2(img, maxval, mode, bool(negate), occ_t, free_t)
     return OccupancyGrid(data=np.ascontiguousarray(cells[::-1]), resolution=resolution,
                          origin=(org_vals[0], org_vals[1], org_vals[2]), source=path)
@@ -399,7 +424,8 @@ def load_nav2_map(path: str | Path, *, origin: tuple[float, ...] | None = None
 
 # ------------------------------------------------------------------------- MovingAI
 def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
-                      origin: tuple[float, ...] = (0.0, 0.0)) -> OccupancyGrid:
+                      origin: tuple[float, ...] = (0.0, 0.0),
+                      max_cells: int = MAX_MAP_CELLS) -> OccupancyGrid:
     """Read a MovingAI grid map (``type``, ``height``, ``width``, ``map`` header).
 
     Parameters
@@ -410,6 +436,9 @@ def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
         World side of one cell (default 1).
     origin
         World (x, y) or (x, y, yaw) of the lower-left corner of the bottom-left cell.
+    max_cells
+        Largest height × width accepted (checked on the header); the file is read with
+        a cap of 3 bytes per allowed cell.
 
     Returns
     -------
@@ -423,11 +452,9 @@ def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
         Missing file, bad header, wrong row count or length, unknown characters.
     """
     path = Path(path)
+    raw = read_capped(path, "MovingAI map", 3 * int(max_cells) + 2**16)
     try:
-        lines = path.read_text(encoding="ascii").splitlines()
-    except OSError as exc:
-        raise InputError(f"cannot read map file: {exc.strerror or exc}", file=str(path)) \
-            from exc
+        lines = raw.decode("ascii").splitlines()
     except UnicodeDecodeError as exc:
         raise FormatError("MovingAI map is not ASCII text", file=str(path)) from exc
     head: dict[str, str] = {}
@@ -435,7 +462,7 @@ def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
     while k < len(lines) and lines[k].strip() != "map":
         parts = lines[k].split()
         if len(parts) != 2 or parts[0] not in ("type", "height", "width"):
-            raise FormatError(f"bad header line {k + 1}: {lines[k][:40]!r}; expected "
+            raise FormatError(f"bad header line {k + 1}: {quoted(lines[k], 40)}; expected "
                               "'type T', 'height H', 'width W', then 'map'",
                               file=str(path), field="header")
         head[parts[0]] = parts[1]
@@ -444,13 +471,15 @@ def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
         if key not in head:
             raise FormatError(f"header has no {key!r} line before 'map'", file=str(path),
                               field=key)
-    try:
-        height, width = int(head["height"]), int(head["width"])
-    except ValueError as exc:
-        raise FormatError("height and width must be integers", file=str(path),
-                          field="header") from exc
+    if not all(head[k].isdigit() and len(head[k]) <= _HEADER_DIGITS
+               for k in ("height", "width")):
+        raise FormatError(f"height and width must be positive integers of at most "
+                          f"{_HEADER_DIGITS} digits", file=str(path), field="header")
+    height, width = int(head["height"]), int(head["width"])
     if height < 1 or width < 1:
         raise FormatError(f"bad size {width}x{height}", file=str(path), field="header")
+    Limits(max_map_cells=max_cells).check_map_cells(height, width, file=str(path),
+                                                     field="header")
     rows = [ln.rstrip("\r") for ln in lines[k + 1:]]
     while rows and rows[-1] == "":
         rows.pop()
@@ -464,11 +493,11 @@ def load_movingai_map(path: str | Path, *, cell_size: float = 1.0,
                               f"{width}", file=str(path), field="map")
         bad = set(line) - _MOVINGAI_PASSABLE - _MOVINGAI_BLOCKED
         if bad:
-            raise FormatError(f"map row {r} holds unknown terrain {sorted(bad)[0]!r} "
+            raise FormatError(f"map row {r} holds unknown terrain {quoted(sorted(bad)[0])} "
                               "(passable . G S, blocked @ O T W)", file=str(path),
                               field="map")
         grid[r] = [FREE if ch in _MOVINGAI_PASSABLE else OCCUPIED for ch in line]
-    if not (cell_size > 0 and math.isfinite(cell_size)):
+    if not (cell_size > 0 and math.isfinite(cell_size) and cell_size <= MAX_ABS_COORDINATE):
         raise InputError(f"cell size must be > 0, got {cell_size}", file=str(path))
     org = (float(origin[0]), float(origin[1]), float(origin[2]) if len(origin) > 2 else 0.0)
     return OccupancyGrid(data=np.ascontiguousarray(grid[::-1]), resolution=float(cell_size),
@@ -482,11 +511,11 @@ def load_movingai_scen(path: str | Path) -> list[MovingAIScenario]:
     optimal length (octile distance).
     """
     path = Path(path)
+    raw = read_capped(path, "scenario")
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise InputError(f"cannot read scenario file: {exc.strerror or exc}",
-                         file=str(path)) from exc
+        lines = raw.decode("utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise FormatError("scenario file is not UTF-8 text", file=str(path)) from exc
     if not lines or lines[0].split() not in (["version", "1"], ["version", "1.0"]):
         raise FormatError("expected first line 'version 1'", file=str(path), field="version")
     out = []
@@ -497,13 +526,25 @@ def load_movingai_scen(path: str | Path) -> list[MovingAIScenario]:
         if len(parts) != 9:
             raise FormatError(f"line {n} has {len(parts)} fields, expected 9",
                               file=str(path), field=f"line {n}")
+        ints = [parts[k].strip() for k in (0, 2, 3, 4, 5, 6, 7)]
+        if not all(t.isdigit() and len(t) <= _HEADER_DIGITS for t in ints):
+            raise FormatError(f"line {n}: expected non-negative integers of at most "
+                              f"{_HEADER_DIGITS} digits in fields 1, 3–8",
+                              file=str(path), field=f"line {n}")
+        bucket, width, height, sx, sy, gx, gy = (int(t) for t in ints)
+        if not (sx < width and gx < width and sy < height and gy < height):
+            raise FormatError(f"line {n}: start ({sx}, {sy}) or goal ({gx}, {gy}) outside "
+                              f"the {width}x{height} map", file=str(path), field=f"line {n}")
         try:
-            out.append(MovingAIScenario(
-                bucket=int(parts[0]), map_name=parts[1], width=int(parts[2]),
-                height=int(parts[3]), start=(int(parts[4]), int(parts[5])),
-                goal=(int(parts[6]), int(parts[7])), optimal_length=float(parts[8])))
-        except ValueError as exc:
-            raise FormatError(f"line {n}: {exc}", file=str(path), field=f"line {n}") from exc
+            length = float(parts[8])
+        except ValueError:
+            length = math.nan
+        if not (math.isfinite(length) and length >= 0):
+            raise FormatError(f"line {n}: expected an optimal length >= 0, got "
+                              f"{quoted(parts[8], 20)}", file=str(path), field=f"line {n}")
+        out.append(MovingAIScenario(bucket=bucket, map_name=parts[1], width=width,
+                                    height=height, start=(sx, sy), goal=(gx, gy),
+                                    optimal_length=length))
     return out
 
 
@@ -514,10 +555,12 @@ def movingai_cell_center(grid: OccupancyGrid, x: int, y: int) -> np.ndarray:
 
 
 def load_map(path: str | Path, *, origin: tuple[float, ...] | None = None,
-             cell_size: float | None = None) -> OccupancyGrid:
+             cell_size: float | None = None, max_cells: int = MAX_MAP_CELLS
+             ) -> OccupancyGrid:
     """Read a map by its suffix: ``.yaml``/``.yml`` (Nav2) or ``.map`` (MovingAI).
 
-    ``cell_size`` applies to MovingAI maps only (Nav2 maps carry their resolution).
+    ``cell_size`` applies to MovingAI maps only (Nav2 maps carry their resolution);
+    ``max_cells`` bounds rows × columns (``navtool plan --max-map-cells``).
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -525,15 +568,25 @@ def load_map(path: str | Path, *, origin: tuple[float, ...] | None = None,
         if cell_size is not None:
             raise InputError("a Nav2 map carries its own resolution; cell size applies "
                              "to MovingAI maps only", file=str(path))
-        return load_nav2_map(path, origin=origin)
+        return load_nav2_map(path, origin=origin, max_cells=max_cells)
     if suffix == ".map":
         return load_movingai_map(path, cell_size=1.0 if cell_size is None else cell_size,
-                                 origin=(0.0, 0.0) if origin is None else origin)
-    raise InputError(f"unknown map type {suffix or '(no suffix)'!r}; expected .yaml (Nav2) "
-                     "or .map (MovingAI)", file=str(path))
+                                 origin=(0.0, 0.0) if origin is None else origin,
+                                 max_cells=max_cells)
+    raise InputError(f"unknown map type {quoted(suffix or '(no suffix)', 20)}; expected "
+                     ".yaml (Nav2) or .map (MovingAI)", file=str(path))
 
 
 # ------------------------------------------------------------------- to geometry
+def blocked_runs(mask: np.ndarray) -> int:
+    """Number of maximal runs of True cells along the rows of a mask (vectorised)."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.size == 0:
+        return 0
+    starts = mask[:, 0].sum() + np.count_nonzero(mask[:, 1:] & ~mask[:, :-1])
+    return int(starts)
+
+
 def blocked_rectangles(mask: np.ndarray) -> np.ndarray:
     """Cover a boolean cell mask exactly by disjoint axis-aligned rectangles.
 

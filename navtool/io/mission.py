@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -29,7 +28,20 @@ import shapely
 
 from navtool.core.models import DubinsCar, SingleIntegrator
 from navtool.errors import FormatError, InputError
-from navtool.io.maps import OccupancyGrid, load_map, occupancy_to_geometry
+from navtool.io.limits import (
+    CONTROL_RATE_RANGE,
+    INPUT_BOUND_RANGE,
+    MAX_ABS_COORDINATE,
+    MAX_PLANNER_ITERATIONS,
+    MAX_SEED,
+    SIGMA_RANGE,
+    SPEED_RANGE,
+    Limits,
+    check_range,
+    memory_estimate,
+)
+from navtool.io.maps import OccupancyGrid, blocked_runs, load_map, occupancy_to_geometry
+from navtool.io.reading import check_regular_file, parse_toml, quoted, read_capped
 
 __all__ = [
     "MISSION_FORMAT",
@@ -245,10 +257,19 @@ class _Checker:
     def number(self, value: Any, key: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(key, f"expected a number, got {_describe(value)}")
+        if isinstance(value, int) and abs(value) > MAX_ABS_COORDINATE:
+            raise self.fail(key, f"expected a number of magnitude at most "
+                            f"{MAX_ABS_COORDINATE:g}, got {quoted(value, 40)}")
         x = float(value)
         if not math.isfinite(x):
             raise self.fail(key, f"expected a finite number, got {x}")
+        if abs(x) > MAX_ABS_COORDINATE:
+            raise self.fail(key, f"expected a number of magnitude at most "
+                            f"{MAX_ABS_COORDINATE:g}, got {x:g}")
         return x
+
+    def ranged(self, value: Any, key: str, bounds: tuple[float, float]) -> float:
+        return check_range(self.number(value, key), bounds, file=str(self.path), field=key)
 
     def positive(self, value: Any, key: str) -> float:
         x = self.number(value, key)
@@ -262,11 +283,12 @@ class _Checker:
             raise self.fail(key, f"expected a number >= 0, got {x:g}")
         return x
 
-    def integer(self, value: Any, key: str, minimum: int) -> int:
+    def integer(self, value: Any, key: str, minimum: int, maximum: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, f"expected an integer, got {_describe(value)}")
-        if value < minimum:
-            raise self.fail(key, f"expected an integer >= {minimum}, got {value}")
+        if value < minimum or (maximum is not None and value > maximum):
+            expect = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
+            raise self.fail(key, f"expected an integer {expect}, got {quoted(value, 40)}")
         return int(value)
 
     def string(self, value: Any, key: str) -> str:
@@ -301,14 +323,14 @@ def _describe(value: Any) -> str:
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
     if isinstance(value, str):
-        return f"string {value[:30]!r}"
+        return f"string {quoted(value, 30)}"
     if isinstance(value, dict):
         return "a table"
     if isinstance(value, list):
         return f"a list of {len(value)}"
     if value is None:
         return "nothing"
-    return repr(value)
+    return quoted(value, 40)
 
 
 def _parse_bounds(ck: _Checker, value: Any, key: str
@@ -384,13 +406,17 @@ _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
     """Read and validate a mission file.
 
     Parameters
     ----------
     path
         A ``navtool.mission/1`` TOML file.
+    limits
+        Planning budgets (:class:`navtool.io.limits.Limits`; default: the documented
+        defaults): obstacle count, map cells, extent over clearance and the memory
+        estimate are checked before any geometry is built.
 
     Returns
     -------
@@ -404,26 +430,20 @@ def load_mission(path: str | Path) -> Mission:
     InputError
         Any bad key or value, an unreadable map, or a start/goal that is not free or not
         reachable; the message names the file and the dotted key.
+    LimitError
+        A budget or format limit of :mod:`navtool.io.limits` is exceeded.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read mission file: {exc.strerror or exc}",
-                         file=str(path)) from exc
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise FormatError("mission file is not UTF-8 text", file=str(path)) from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise FormatError(f"malformed TOML: {exc}", file=str(path)) from exc
+    limits = limits or Limits()
+    raw = read_capped(path, "mission")
+    doc = parse_toml(raw, path, "mission file")
     ck = _Checker(path)
     fmt = doc.get("format")
     if fmt is None:
         raise FormatError(f'missing key; expected format = "{MISSION_FORMAT}"',
                           file=str(path), field="format")
     if fmt != MISSION_FORMAT:
-        raise FormatError(f"unsupported format {fmt!r}; expected {MISSION_FORMAT!r}",
+        raise FormatError(f"unsupported format {quoted(fmt)}; expected {MISSION_FORMAT!r}",
                           file=str(path), field="format")
     ck.table(doc, "", _TOP, {"format", "workspace", "vehicle", "mission"})
     name = ck.string(doc.get("name", ""), "name")
@@ -441,10 +461,15 @@ def load_mission(path: str | Path) -> Mission:
         cell = None
         if "map_cell_size" in ws:
             cell = ck.positive(ws["map_cell_size"], "workspace.map_cell_size")
-        if not map_path.is_file():
+        if not (map_path.exists() or map_path.is_symlink()):
             raise ck.fail("workspace.map", f"map file {map_path} does not exist")
         try:
-            occupancy = load_map(map_path, origin=origin, cell_size=cell)
+            check_regular_file(map_path, "map")
+        except InputError as exc:
+            raise ck.fail("workspace.map", f"map {exc}") from None
+        try:
+            occupancy = load_map(map_path, origin=origin, cell_size=cell,
+                                 max_cells=limits.max_map_cells)
         except InputError as exc:
             raise InputError(f"bad map: {exc}", file=str(path), field="workspace.map") \
                 from exc
@@ -466,10 +491,13 @@ def load_mission(path: str | Path) -> Mission:
     else:
         raise ck.fail("workspace.bounds", "missing required key (or give workspace.map)")
     clearance = ck.nonnegative(ws.get("clearance", 0.0), "workspace.clearance")
+    limits.check_extent(float(np.max(bounds[1] - bounds[0])), clearance, file=str(path),
+                        field="workspace.bounds" if "bounds" in ws else "workspace.map")
     obs_raw = ws.get("obstacles", [])
     if not isinstance(obs_raw, list):
         raise ck.fail("workspace.obstacles", f"expected a list of obstacle tables, got "
                       f"{_describe(obs_raw)}")
+    limits.check_obstacles(len(obs_raw), file=str(path), field="workspace.obstacles")
     obstacles = tuple(_parse_obstacle(ck, o, f"workspace.obstacles[{k}]", dim)
                       for k, o in enumerate(obs_raw))
 
@@ -477,9 +505,13 @@ def load_mission(path: str | Path) -> Mission:
     veh = ck.table(doc, "vehicle", _VEHICLE, {"model", "sigma", "control_rate"})
     model = ck.string(veh["model"], "vehicle.model")
     sigma = ck.positive(veh["sigma"], "vehicle.sigma")
+    ck.ranged(sigma, "vehicle.sigma", SIGMA_RANGE)
     bound = ck.positive(veh["input_bound"], "vehicle.input_bound") if "input_bound" in veh \
         else math.inf
+    if "input_bound" in veh:
+        ck.ranged(bound, "vehicle.input_bound", INPUT_BOUND_RANGE)
     rate = ck.positive(veh["control_rate"], "vehicle.control_rate")
+    ck.ranged(rate, "vehicle.control_rate", CONTROL_RATE_RANGE)
     if model == "single-integrator":
         if "speed" in veh:
             raise ck.fail("vehicle.speed", "only the dubins model has a speed")
@@ -492,11 +524,13 @@ def load_mission(path: str | Path) -> Mission:
                           f"is {dim}-D")
         if "speed" not in veh:
             raise ck.fail("vehicle.speed", "missing required key for the dubins model")
-        vehicle = DubinsCar(ck.positive(veh["speed"], "vehicle.speed"), sigma, bound)
+        speed = ck.ranged(ck.positive(veh["speed"], "vehicle.speed"), "vehicle.speed",
+                          SPEED_RANGE)
+        vehicle = DubinsCar(speed, sigma, bound)
         start_len = (3,)
         start_what = " (x, y, heading in radians)"
     else:
-        raise ck.fail("vehicle.model", f"unknown model {model!r}; expected "
+        raise ck.fail("vehicle.model", f"unknown model {quoted(model)}; expected "
                       "'single-integrator' or 'dubins'")
 
     # -- mission ----------------------------------------------------------------------
@@ -513,11 +547,13 @@ def load_mission(path: str | Path) -> Mission:
         pl = ck.table(doc, "planner", _PLANNER, set())
         pname = ck.string(pl.get("name", spec.name), "planner.name").lower()
         if pname not in PLANNER_NAMES:
-            raise ck.fail("planner.name", f"unknown planner {pname!r}; expected one of "
+            raise ck.fail("planner.name", f"unknown planner {quoted(pname)}; expected one of "
                           + ", ".join(PLANNER_NAMES))
         spec = PlannerSpec(pname, ck.integer(pl.get("iterations", spec.iterations),
-                                             "planner.iterations", 1),
-                           ck.integer(pl.get("seed", spec.seed), "planner.seed", 1),
+                                             "planner.iterations", 1,
+                                             MAX_PLANNER_ITERATIONS),
+                           ck.integer(pl.get("seed", spec.seed), "planner.seed", 1,
+                                      MAX_SEED),
                            ck.positive(pl["max_leg_cost"], "planner.max_leg_cost")
                            if "max_leg_cost" in pl else spec.max_leg_cost,
                            ck.nonnegative(pl["start_margin"], "planner.start_margin")
@@ -529,8 +565,23 @@ def load_mission(path: str | Path) -> Mission:
         map_path=map_path, occupancy=occupancy, unknown_is_occupied=unknown_occ,
         vehicle=vehicle, control_rate=rate, start=start, goal=goal,
         goal_radius=goal_radius, start_radius=start_radius, planner=spec)
+    _check_memory(mission, limits)
     _check_reachable(ck, mission)
     return mission
+
+
+def _check_memory(m: Mission, limits: Limits) -> None:
+    """The memory estimate of :mod:`navtool.io.limits`, before any geometry is built."""
+    edges_per = {"box": 4 if m.dim == 2 else 12, "interval": 0}
+    round_obstacles = sum(o.kind in ("circle", "sphere") for o in m.obstacles)
+    edges = sum(len(o.vertices) if o.kind == "polygon" else edges_per.get(o.kind, 0)
+                for o in m.obstacles)
+    cells = 0
+    if m.occupancy is not None:
+        cells = m.occupancy.rows * m.occupancy.cols
+        edges += 4 * blocked_runs(m.occupancy.blocked_mask(m.unknown_is_occupied))
+    limits.check_memory(memory_estimate(round_obstacles=round_obstacles, edges=edges,
+                                        map_cells=cells), file=str(m.source))
 
 
 def _check_reachable(ck: _Checker, m: Mission) -> None:

@@ -45,6 +45,8 @@ def _fail(path: str | Path, option: str | None, message: str) -> InputError:
 
 
 def _kind(mode: int) -> str:
+    if stat.S_ISREG(mode):
+        return "a regular file"
     if stat.S_ISDIR(mode):
         return "a folder"
     if stat.S_ISFIFO(mode):
@@ -151,7 +153,7 @@ def check_output_folder(path: str | Path, *, option: str,
             raise _fail(path, option, f"cannot use as output: {exc.strerror or exc}") \
                 from None
         if not stat.S_ISDIR(mode):
-            raise _fail(path, option, f"exists and is {_kind(mode)}; expected a folder")
+            raise _fail(path, option, f"exists and is {_kind(mode)}, not a folder")
         for name in names:
             f = folder / name
             if f.is_symlink():
