@@ -12,7 +12,15 @@ from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.common import (
+    console,
+    err_console,
+    print_json,
+    progress_bar,
+    quiet,
+    safe_text,
+)
+from navtool.io.limits import DT_RANGE
 
 __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
 
@@ -23,16 +31,27 @@ EXIT_UNDECIDED = 4
 def _probability(ctx, param, value):
     if value is None:
         return None
-    if not 0.0 < value < 1.0:
+    if not 0.0 < value < 1.0:  # NaN fails too
         raise click.BadParameter("expected a probability strictly between 0 and 1")
+    return value
+
+
+def _step(ctx, param, value):
+    if value is None:
+        return None
+    lo, hi = DT_RANGE
+    if not lo <= value <= hi:  # NaN and ±inf fail too
+        raise click.BadParameter(f"expected a step from {lo:g} to {hi:g} seconds, got {value}")
     return value
 
 
 @click.command()
 @click.argument("plan", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--paths", type=click.IntRange(min=1), default=4000, show_default=True,
+@click.option("--paths", type=click.IntRange(min=1, max=10**9), default=4000,
+              show_default=True,
               help="End-to-end paths (and the most per worst-start candidate).")
-@click.option("--seed", type=click.IntRange(min=0), default=1, show_default=True,
+@click.option("--seed", type=click.IntRange(min=0, max=2**128 - 1), default=1,
+              show_default=True,
               help="Root seed of every random stream.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="certificate.json to write (default: PLAN's name with .certificate.json).")
@@ -40,9 +59,9 @@ def _probability(ctx, param, value):
               help="Required mission success probability: PASS/FAIL on the lower bound.")
 @click.option("--confidence", type=float, default=0.95, show_default=True,
               callback=_probability, help="Confidence of every interval and of the bound.")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
+@click.option("--workers", type=click.IntRange(min=1, max=256), default=None,
               help="Threads for the simulation (results do not depend on it).")
-@click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--dt", type=float, default=None, callback=_step,
               help="Euler–Maruyama step [s] (default: from Σ, the domains and the rate).")
 @click.option("--grid/--no-grid", default=True, show_default=True,
               help="Also solve the closed-loop PDE of every leg (the grid's number).")
@@ -59,10 +78,20 @@ def certify(plan: Path, paths: int, seed: int, output: Path | None, require: flo
     """Certify PLAN (plan.json) by simulating the bounded-input closed loop."""
     from navtool.core.certification import certify as run_certify
     from navtool.core.closed_loop import closed_loop_table
+    from navtool.core.simulate import default_dt, default_time_cap
     from navtool.io.certificate_file import certificate_json, write_certificate
+    from navtool.io.limits import check_simulation_step
+    from navtool.io.outputs import check_output
     from navtool.io.plan_file import load_placed_legs, plan_sha256
 
+    out = output or Path(plan.name.removesuffix(".json").removesuffix(".plan")
+                         + ".certificate.json")
+    check_output(out, option="-o", inputs=[plan])
+    if plot is not None:
+        check_output(plot, option="--plot", inputs=[plan, out], image=True)
     plan_dict, model, rate, legs = load_placed_legs(plan, tables_dir)
+    check_simulation_step(dt if dt is not None else default_dt(legs, rate),
+                          [default_time_cap(leg) for leg in legs], file=str(plan))
     start = plan_dict["start"]
     closed = None
     if grid:
@@ -76,8 +105,6 @@ def certify(plan: Path, paths: int, seed: int, output: Path | None, require: flo
                            closed_loop_grid=closed, dt=dt,
                            progress=lambda done, total: update(done, total))
     doc = certificate_json(cert, plan_file=plan, plan_sha256=plan_sha256(plan), plan=plan_dict)
-    out = output or Path(plan.name.removesuffix(".json").removesuffix(".plan")
-                         + ".certificate.json")
     write_certificate(doc, out)
     if plot is not None:
         _plot(plan_dict, doc, legs, rate, seed, plot, dt)
@@ -152,4 +179,4 @@ def _print(doc: dict, out: Path, plot: Path | None) -> None:
         style = {"PASS": "bold green", "FAIL": "bold red"}.get(verdict, "bold yellow")
         c.print(f"requirement P ≥ {m['required']}: [{style}]{verdict}[/] "
                 f"({m['paths_used']} paths)")
-    err_console().print(f"wrote {out}" + (f" and {plot}" if plot else ""))
+    err_console().print(f"wrote {safe_text(out)}" + (f" and {safe_text(plot)}" if plot else ""))

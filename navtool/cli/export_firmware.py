@@ -121,10 +121,10 @@ def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: boo
 def _print_figures(fig: dict) -> None:
     from rich.table import Table
 
-    from navtool.cli.common import console
+    from navtool.cli.common import console, safe_text
 
     out = console()
-    t = Table(title=f"firmware written to {fig['output']}", show_header=False)
+    t = Table(title=f"firmware written to {safe_text(fig['output'])}", show_header=False)
     t.add_row("legs / distinct tables", f"{fig['legs']} / {fig['tables']}")
     t.add_row("table storage", fig["quantize"])
     t.add_row("table bytes (flash)", f"{fig['table_bytes']:,}")
@@ -138,12 +138,12 @@ def _print_figures(fig: dict) -> None:
         t.add_row("host code bytes (.text)", f"{host['code']:,}")
         t.add_row("host ns per navtool_step", f"{host['ns_per_step']:.1f}")
     elif host:
-        t.add_row("host", str(host.get("skipped") or host.get("error")))
+        t.add_row("host", safe_text(host.get("skipped") or host.get("error")))
     arm = fig.get("cortex_m4f", {})
     if "text" in arm:
         t.add_row("Cortex-M4F text / data / bss",
                   f"{arm['text']:,} / {arm['data']:,} / {arm['bss']:,}")
         t.add_row("Cortex-M4F code / rodata", f"{arm['code']:,} / {arm['rodata']:,}")
     elif arm:
-        t.add_row("Cortex-M4F", str(arm.get("skipped") or arm.get("error")))
+        t.add_row("Cortex-M4F", safe_text(arm.get("skipped") or arm.get("error")))
     out.print(t)

@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import click
 
@@ -23,11 +26,33 @@ from navtool.errors import Interrupted, NavtoolError
 __all__ = ["cli"]
 
 
+@contextmanager
+def _numeric_warnings_logged() -> Iterator[None]:
+    """Numerical RuntimeWarnings (numpy's overflow, divide, invalid) become debug logs.
+
+    They are diagnostics for developers, shown with ``-vv``; a successful run prints
+    only its results. (The test suite runs the commands with RuntimeWarnings as errors,
+    so their sources are fixed, not hidden.)
+    """
+    log = logging.getLogger("navtool.numerics")
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, RuntimeWarning):
+                log.debug("%s:%s: %s: %s", filename, lineno, category.__name__, message)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
+
+
 class _Group(click.Group):
     """A group that turns navtool's errors and signals into clean one-line failures."""
 
     def invoke(self, ctx: click.Context):
-        with raise_on_signals():
+        with raise_on_signals(), _numeric_warnings_logged():
             try:
                 return super().invoke(ctx)
             except NavtoolError as exc:

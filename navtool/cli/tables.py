@@ -10,8 +10,17 @@ from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.common import (
+    console,
+    err_console,
+    print_json,
+    progress_bar,
+    quiet,
+    safe_text,
+)
 from navtool.errors import InputError
+
+_SHOWN_CHARS = 300  # longest metadata value `tables show` prints
 
 __all__ = ["tables"]
 
@@ -53,18 +62,21 @@ def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: 
     if spec is not None:
         if output is None:
             raise click.UsageError("--spec needs -o/--output FILE.npz")
+        from navtool.io.outputs import check_output
         from navtool.io.tablespec import load_tablespec
 
+        check_output(output, option="-o", inputs=[spec])
         ts = load_tablespec(spec)
         if not quiet() and not as_json:
-            err_console().print(f"solving {ts.id} ({ts.leg.model}, {ts.cells} cells) …")
+            err_console().print(f"solving {safe_text(ts.id)} ({ts.leg.model}, {ts.cells} "
+                                "cells) …")
         table = build_table(ts)
         digest = save_table(table, output)
         row = _row(ts.id, table, digest, output)
         if as_json:
             print_json(row)
         elif not quiet():
-            console().print(f"wrote {output} (sha256 {digest[:12]}…, residual "
+            console().print(f"wrote {safe_text(output)} (sha256 {digest[:12]}…, residual "
                             f"{table.meta.get('residual', float('nan')):.1e})")
         return
     if output is not None:
@@ -125,7 +137,8 @@ def _print_rows(rows, title) -> None:
         shape = "×".join(f"{a:g}" for a in r["semi_axes"]) + f" p={r['exponent']:g}"
         err = r.get("error_estimate")
         t.add_row(
-            r["id"], r["model"], shape, "" if r.get("kappa") is None else f"{r['kappa']:g}",
+            safe_text(r["id"]), safe_text(r["model"]), shape,
+            "" if r.get("kappa") is None else f"{r['kappa']:g}",
             "×".join(map(str, r["grid"])), "" if err is None else f"{err:.1e}",
             "" if r.get("seconds") is None else f"{r['seconds']:.2f}",
             "" if r.get("bytes") is None else f"{r['bytes'] / 1e6:.2f} MB",
@@ -157,7 +170,8 @@ def list_tables(tables_dir: Path | None, as_json: bool) -> None:
         print_json(rows)
     else:
         total = sum(r["bytes"] or 0 for r in rows)
-        _print_rows(rows, f"{len(rows)} tables in {cat.directory} ({total / 1e6:.1f} MB)")
+        _print_rows(rows, f"{len(rows)} tables in {safe_text(cat.directory)} "
+                          f"({total / 1e6:.1f} MB)")
 
 
 @tables.command("show")
@@ -168,6 +182,11 @@ def list_tables(tables_dir: Path | None, as_json: bool) -> None:
               help="Draw g and the control field to this image file.")
 def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) -> None:
     """Show a table's metadata (TABLE: a catalog id or a .npz path)."""
+    if plot is not None:
+        from navtool.io.outputs import check_output
+
+        check_output(plot, option="--plot", inputs=[table] if Path(table).exists() else [],
+                     image=True)
     tab = _resolve_table(table, tables_dir)
     meta = dict(tab.meta)
     if as_json:
@@ -175,16 +194,29 @@ def show(table: str, tables_dir: Path | None, as_json: bool, plot: Path | None) 
     else:
         from rich.table import Table as RichTable
 
-        t = RichTable(title=f"table {tab.id}", show_header=False)
+        from navtool.io.reading import quoted
+
+        t = RichTable(title=f"table {safe_text(tab.id)}", show_header=False)
         for k in sorted(meta):
-            t.add_row(k, str(meta[k]))
+            value = meta[k]
+            text = value if isinstance(value, str) else json_text(value)
+            if len(text) > _SHOWN_CHARS:
+                text = quoted(text, _SHOWN_CHARS)
+            t.add_row(safe_text(k), safe_text(text))
         console().print(t)
     if plot is not None:
         from navtool.io.pictures import draw_table
 
         draw_table(tab, plot)
         if not quiet() and not as_json:
-            console().print(f"wrote {plot}")
+            console().print(f"wrote {safe_text(plot)}")
+
+
+def json_text(value) -> str:
+    """A metadata value as compact JSON text."""
+    import json
+
+    return json.dumps(value, ensure_ascii=False, separators=(", ", ": "))
 
 
 @tables.command("eval")
@@ -202,6 +234,11 @@ def evaluate(table: str, points: Path, output: Path | None, tables_dir: Path | N
 
     from navtool.io.atomic import atomic_write_text
 
+    if output is not None:
+        from navtool.io.outputs import check_output
+
+        check_output(output, option="-o",
+                     inputs=[points] + ([Path(table)] if Path(table).exists() else []))
     tab = _resolve_table(table, tables_dir)
     cols = ["x", "y", "z"][: tab.leg.dim] if tab.leg.model != "dubins" else ["x", "y", "theta"]
     pts = _read_points(points, cols)
@@ -226,20 +263,23 @@ def evaluate(table: str, points: Path, output: Path | None, tables_dir: Path | N
 def _read_points(path: Path, cols: list[str]):
     import numpy as np
 
+    from navtool.io.reading import quoted, read_capped
+
     file = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", file=file) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read ({exc})", file=file) from None
-    rows = list(csv.reader(io.StringIO(text)))
+        text = read_capped(path, "points").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte {exc.start})", file=file) from None
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise InputError(f"not a CSV file ({quoted(str(exc), 60)})", file=file) from None
     if not rows:
         raise InputError(f"empty; expected a header row {','.join(cols)}", file=file)
     header = [h.strip() for h in rows[0]]
     if header != cols:
-        raise InputError(f"expected the header {','.join(cols)}, got {','.join(header)}",
-                         file=file, field="header")
+        raise InputError(f"expected the header {','.join(cols)}, got "
+                         f"{quoted(','.join(header), 60)}", file=file, field="header")
     out = []
     for i, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):

@@ -46,8 +46,10 @@ __all__ = [
     "INPUT_BOUND_RANGE",
     "CONTROL_RATE_RANGE",
     "DT_RANGE",
+    "MAX_STEPS_PER_LEG",
     "Limits",
     "check_range",
+    "check_simulation_step",
     "memory_estimate",
 ]
 
@@ -57,10 +59,11 @@ __all__ = [
 MAX_OBSTACLES = 20_000
 #: Cells of an occupancy-grid map, rows × columns (``--max-map-cells``): 2000 × 2000.
 MAX_MAP_CELLS = 4_000_000
-#: Largest workspace extent over the clearance (``--max-extent-ratio``). OMPL's motion
-#: check samples a segment every min(c/2, extent/400) (navtool.io.ompl_planner), so the
-#: work of one check grows with extent/c: 4000 is 400 m of workspace at c = 0.1 m.
-#: Not checked when the clearance is 0 (the step is then extent/400).
+#: Largest workspace extent over its smallest length scale — the clearance c, or the
+#: goal or start radius if smaller (``--max-extent-ratio``). OMPL's motion check samples
+#: a segment every min(c/2, extent/400) (navtool.io.ompl_planner), so its work grows
+#: with extent/c, and legs shrink to the goal radius near the goal: 4000 is 400 m of
+#: workspace at 0.1 m. (Shipped missions: 80–175.)
 MAX_EXTENT_RATIO = 4_000.0
 #: Memory a plan may need by :func:`memory_estimate` (``--max-memory``, bytes).
 MAX_MEMORY_BYTES = 4 * 2**30
@@ -112,8 +115,10 @@ MAX_PLANNER_ITERATIONS = 100_000_000
 SIGMA_RANGE = (1e-9, 1e6)
 SPEED_RANGE = (1e-9, 1e6)
 INPUT_BOUND_RANGE = (1e-9, 1e9)
-CONTROL_RATE_RANGE = (1e-3, 1e6)
-DT_RANGE = (1e-9, 10.0)
+CONTROL_RATE_RANGE = (1e-3, 1e4)
+DT_RANGE = (1e-6, 10.0)
+#: Most Euler–Maruyama steps from a leg's start to its time cap (two_disks: 1.2e8).
+MAX_STEPS_PER_LEG = 1e10
 
 
 def check_range(value: float, bounds: tuple[float, float], *, file: str | None,
@@ -124,6 +129,34 @@ def check_range(value: float, bounds: tuple[float, float], *, file: str | None,
         raise LimitError(f"expected a number from {lo:g} to {hi:g}, got {value:.6g}",
                          file=file, field=field)
     return float(value)
+
+
+def check_simulation_step(dt: float, time_caps: list[float], *, file: str | None) -> None:
+    """Refuse a simulation that could not finish: a tiny step or too many steps per leg.
+
+    Parameters
+    ----------
+    dt
+        The Euler–Maruyama step [s] (``--dt`` or the plan's default).
+    time_caps
+        Each leg's time cap [s] (a path that reaches it is a timeout).
+
+    A step below :data:`DT_RANGE` comes from a plan's very fast control rate or very
+    large input bound; more than :data:`MAX_STEPS_PER_LEG` steps to a leg's cap from very
+    low noise (the optimal law is lazy: its time scale is ℓ²/σ²). Either would run for
+    hours; the caller gets one line instead.
+    """
+    lo, _hi = DT_RANGE
+    if not (math.isfinite(dt) and lo <= dt):
+        raise LimitError(f"the simulation step would be {dt:.3g} s, below the minimum of "
+                         f"{lo:g} s (a very fast control rate or a very large input bound "
+                         "for the plan's legs); pass a larger --dt", file=file)
+    worst = max(time_caps, default=0.0) / dt
+    if not worst <= MAX_STEPS_PER_LEG:
+        raise LimitError(f"a path could need {worst:.3g} steps on one leg (time cap "
+                         f"{max(time_caps):.3g} s at step {dt:.3g} s), more than the limit "
+                         f"of {MAX_STEPS_PER_LEG:.0e} (very low noise for the legs' size)",
+                         file=file)
 
 
 def memory_estimate(*, round_obstacles: int = 0, edges: int = 0, map_cells: int = 0) -> int:
@@ -167,14 +200,23 @@ class Limits:
                              f"than the limit of {self.max_map_cells:,} (raise it with "
                              "--max-map-cells N)", file=file, field=field)
 
-    def check_extent(self, extent: float, clearance: float, *, file: str,
+    def check_extent(self, extent: float, scales: dict[str, float], *, file: str,
                      field: str) -> None:
-        """Refuse a workspace whose extent over clearance exceeds the ratio limit."""
-        if clearance > 0 and extent / clearance > self.max_extent_ratio:
-            raise LimitError(f"the workspace is {extent:.6g} across at clearance "
-                             f"{clearance:g}: a ratio of {extent / clearance:,.0f}, more "
-                             f"than the limit of {self.max_extent_ratio:,.0f} (raise it "
-                             "with --max-extent-ratio R, or use a larger clearance)",
+        """Refuse a workspace whose extent over its smallest length scale is too large.
+
+        ``scales`` maps names (``"clearance"``, ``"goal_radius"``, …) to lengths; the
+        smallest positive one is used.
+        """
+        positive = {k: v for k, v in scales.items() if v > 0}
+        if not positive:
+            return
+        name, scale = min(positive.items(), key=lambda kv: kv[1])
+        ratio = extent / scale
+        if ratio > self.max_extent_ratio:
+            raise LimitError(f"the workspace is {extent:.6g} across at {name} {scale:g}: a "
+                             f"ratio of {ratio:,.0f}, more than the limit of "
+                             f"{self.max_extent_ratio:,.0f} (raise it with "
+                             f"--max-extent-ratio R, or use a larger {name})",
                              file=file, field=field)
 
     def check_memory(self, estimate: int, *, file: str, field: str | None = None) -> None:

@@ -491,8 +491,6 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
     else:
         raise ck.fail("workspace.bounds", "missing required key (or give workspace.map)")
     clearance = ck.nonnegative(ws.get("clearance", 0.0), "workspace.clearance")
-    limits.check_extent(float(np.max(bounds[1] - bounds[0])), clearance, file=str(path),
-                        field="workspace.bounds" if "bounds" in ws else "workspace.map")
     obs_raw = ws.get("obstacles", [])
     if not isinstance(obs_raw, list):
         raise ck.fail("workspace.obstacles", f"expected a list of obstacle tables, got "
@@ -540,6 +538,10 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
                      + ("; the goal set holds every heading)" if model == "dubins" else ")"))
     goal_radius = ck.positive(ms["goal_radius"], "mission.goal_radius")
     start_radius = ck.positive(ms.get("start_radius", goal_radius), "mission.start_radius")
+    limits.check_extent(float(np.max(bounds[1] - bounds[0])),
+                        {"clearance": clearance, "goal_radius": goal_radius,
+                         "start_radius": start_radius}, file=str(path),
+                        field="workspace.bounds" if "bounds" in ws else "workspace.map")
 
     # -- planner ----------------------------------------------------------------------
     spec = PlannerSpec()

@@ -8,7 +8,22 @@ import numpy as np
 
 from navtool.io.atomic import atomic_write
 
-__all__ = ["draw_table", "draw_plan", "draw_certificate"]
+__all__ = ["draw_table", "draw_plan", "draw_certificate", "label_text"]
+
+_LABEL_CHARS = 80
+
+
+def label_text(value: object) -> str:
+    r"""Text from a file made safe for a matplotlib label.
+
+    Control characters are dropped, ``$`` is escaped (matplotlib would read ``$…$`` as
+    mathtext and fail on a malformed formula at draw time), and the text is cut to
+    about 80 characters.
+    """
+    text = "".join(ch for ch in str(value) if ch.isprintable() or ch == " ")
+    if len(text) > _LABEL_CHARS:
+        text = text[:_LABEL_CHARS] + "…"
+    return text.replace("$", r"\$")  # every $ escaped: never mathtext
 
 
 def _figure(*args, **kwargs):
@@ -72,7 +87,8 @@ def draw_table(table, path: str | Path) -> None:
         if leg.model == "dubins":
             C = np.where(inside, c[:, 0].reshape(X.shape), np.nan)
             ax.contour(X, Y, C, levels=9, colors="w", linewidths=0.6)
-            ax.set_title(f"{table.id}: g and ∂θ log g contours at θ = 0 (κ = {leg.kappa:g})")
+            ax.set_title(f"{label_text(table.id)}: g and ∂θ log g contours at θ = 0 "
+                         f"(κ = {leg.kappa:g})")
         else:
             U = np.where(inside, c[:, 0].reshape(X.shape), np.nan)
             V = np.where(inside, c[:, 1].reshape(X.shape), np.nan)
@@ -81,7 +97,7 @@ def draw_table(table, path: str | Path) -> None:
             with np.errstate(invalid="ignore"):
                 ax.quiver(X[sub], Y[sub], (U / norm)[sub], (V / norm)[sub], color="w",
                           scale=30)
-            ax.set_title(f"{table.id}: g and the direction of ∇log g")
+            ax.set_title(f"{label_text(table.id)}: g and the direction of ∇log g")
         ax.set_aspect("equal")
         ax.set_xlabel("x (canonical)")
         ax.set_ylabel("y (canonical)")
@@ -174,7 +190,8 @@ def _plot_plan(ax, plan: dict, free_geometry, trajectories, title: str | None) -
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"{plan.get('mission', {}).get('name', '')}: {len(legs)} legs")
+    name = label_text(plan.get("mission", {}).get("name", ""))
+    ax.set_title(title or f"{name}: {len(legs)} legs")
 
 
 def draw_certificate(plan: dict, cert: dict, path: str | Path, free_geometry=None,

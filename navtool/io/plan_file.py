@@ -315,15 +315,15 @@ def read_plan(path: str | Path) -> dict:
         if "domain_area" in leg:
             reader.number(leg, "domain_area", where, positive=True)
         if previous is None:
-            if not _close(s_c, start[:d], scale):
-                raise reader.fail(f"{where}.start.center", f"expected the plan's start "
-                                  f"{start[:d].tolist()} (G₀ is centred on it), got "
-                                  f"{s_c.tolist()}")
             if not bool(domain.contains(start[None, :d])[0]):
                 raise reader.fail("start", f"{start.tolist()} lies outside leg 1's domain")
             if float(np.linalg.norm(start[:d] - g_c)) <= g_r:
                 raise reader.fail("start", f"{start.tolist()} already lies in leg 1's goal "
                                   "set")
+            if not _close(s_c, start[:d], scale):
+                raise reader.fail(f"{where}.start.center", f"expected the plan's start "
+                                  f"{start[:d].tolist()} (G₀ is centred on it), got "
+                                  f"{s_c.tolist()}")
         elif not (_close(s_c, previous[0], scale) and _close(s_r, previous[1], scale)):
             raise reader.fail(f"{where}.start", f"expected leg {i}'s goal set (center "
                               f"{previous[0].tolist()}, radius {previous[1]:.6g}): legs "

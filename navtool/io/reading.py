@@ -118,13 +118,13 @@ def read_capped(path: str | Path, kind: str, max_bytes: int | None = None) -> by
         raise LimitError(f"{kind} file of {st.st_size:,} bytes exceeds the limit of "
                          f"{cap:,} bytes", file=str(path))
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(cap + 1)
+        with open(path, "rb") as fh:  # read what stat saw, and one byte to see growth
+            data = fh.read(min(st.st_size, cap) + 1)
     except OSError as exc:
         raise InputError(f"cannot read {kind} file: {exc.strerror or exc}",
                          file=str(path)) from None
-    if len(data) > cap:  # grew while we read it
-        raise LimitError(f"{kind} file exceeds the limit of {cap:,} bytes", file=str(path))
+    if len(data) > st.st_size:  # grew while we read it
+        raise InputError(f"{kind} file changed while it was read", file=str(path))
     return data
 
 

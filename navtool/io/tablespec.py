@@ -23,12 +23,14 @@ heading_cells = 64             # car only (default: cells / 2)
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 from navtool.core.catalog import TableSpec
 from navtool.core.tables import CanonicalLeg
 from navtool.errors import InputError
+from navtool.io.limits import MAX_ABS_COORDINATE
+from navtool.io.reading import parse_toml, read_capped
+from navtool.io.table_file import TABLE_ID
 
 __all__ = ["TABLESPEC_FORMAT", "load_tablespec"]
 
@@ -43,7 +45,8 @@ _ALLOWED = {
 
 
 def _num(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) \
+        and abs(v) <= MAX_ABS_COORDINATE
 
 
 def load_tablespec(path: str | Path) -> TableSpec:
@@ -54,14 +57,7 @@ def load_tablespec(path: str | Path) -> TableSpec:
     def fail(field, msg):
         return InputError(msg, file=file, field=field)
 
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file not found", file=file) from None
-    except (UnicodeDecodeError, OSError) as exc:
-        raise InputError(f"cannot read ({exc})", file=file) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"malformed TOML: {exc}", file=file) from None
+    data = parse_toml(read_capped(path, "tablespec"), path, "table spec")
     for section, keys in _ALLOWED.items():
         obj = data if not section else data.get(section, {})
         if not isinstance(obj, dict):
@@ -126,6 +122,6 @@ def load_tablespec(path: str | Path) -> TableSpec:
     except ValueError as exc:
         raise fail("goal", str(exc)) from None
     ident = data.get("id", path.stem)
-    if not isinstance(ident, str) or not ident.replace("-", "").replace("_", "").isalnum():
-        raise fail("id", "expected letters, digits, '-' or '_'")
+    if not isinstance(ident, str) or not TABLE_ID.fullmatch(ident):
+        raise fail("id", "expected letters, digits, '.', '-' or '_' (at most 128)")
     return TableSpec(ident, leg, cells, heading if name == "dubins" else 0)
