@@ -34,6 +34,7 @@ from navtool.errors import LimitError
 from navtool.io import limits
 from navtool.io.maps import load_nav2_map
 from navtool.io.mission import load_mission
+from navtool.io.plan_file import PLAN_FORMAT
 from navtool.io.table_file import canonical_meta, load_table, save_table
 
 TABLES = REPO / "tables"
@@ -734,7 +735,7 @@ def test_symlink_output_is_followed_and_kept(work):
     r = run("-q", "plan", work / "m.toml", "-o", work / "link.json")
     assert r.exit_code == 0, r.output
     assert (work / "link.json").is_symlink()
-    assert json.loads((work / "real.json").read_text())["format"] == "navtool.plan/1"
+    assert json.loads((work / "real.json").read_text())["format"] == PLAN_FORMAT
 
 
 def test_new_firmware_folder_has_normal_permissions(work):
