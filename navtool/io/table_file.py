@@ -31,6 +31,7 @@ import json
 import math
 import re
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -280,6 +281,25 @@ def _open_archive(raw: bytes, path: Path) -> zipfile.ZipFile:
     return zf
 
 
+def _npy_header(fh, path: Path, field: str):
+    """(shape, fortran order, dtype) of an ``.npy`` stream, or a TableError.
+
+    numpy's header parser evaluates a Python literal; on a corrupted header it can raise
+    almost anything (ValueError, SyntaxError, tokenize.TokenError, TypeError, …), so
+    here, and only here, every ``Exception`` means "not a readable header".
+    """
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            return np.lib.format.read_array_header_1_0(fh, max_header_size=_NPY_HEADER_MAX)
+        if version in ((2, 0), (3, 0)):
+            return np.lib.format.read_array_header_2_0(fh, max_header_size=_NPY_HEADER_MAX)
+    except Exception as exc:  # noqa: BLE001 — see the docstring
+        raise _fail(path, field, f"not a readable .npy header ({quoted(str(exc), 60)})") \
+            from None
+    raise _fail(path, field, f"unknown .npy version {version}")
+
+
 def _read_member(zf: zipfile.ZipFile, name: str, path: Path, dtype: str,
                  shape: tuple[int, ...] | None, max_data: int) -> np.ndarray:
     """One ``.npy`` member, its header checked before the data is decompressed."""
@@ -291,14 +311,7 @@ def _read_member(zf: zipfile.ZipFile, name: str, path: Path, dtype: str,
                     "decompressing")
     try:
         with zf.open(info) as fh:
-            version = np.lib.format.read_magic(fh)
-            if version == (1, 0):
-                hdr = np.lib.format.read_array_header_1_0(fh, max_header_size=_NPY_HEADER_MAX)
-            elif version in ((2, 0), (3, 0)):
-                hdr = np.lib.format.read_array_header_2_0(fh, max_header_size=_NPY_HEADER_MAX)
-            else:
-                raise _fail(path, field, f"unknown .npy version {version}")
-            got_shape, fortran, got_dtype = hdr
+            got_shape, fortran, got_dtype = _npy_header(fh, path, field)
             if got_dtype.hasobject:
                 raise _fail(path, field, "contains pickled (object) data; tables are never "
                             "unpickled")
@@ -320,7 +333,8 @@ def _read_member(zf: zipfile.ZipFile, name: str, path: Path, dtype: str,
                 raise _fail(path, field, "member size does not match its header")
     except TableError:
         raise
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, zlib.error,
+            NotImplementedError, RuntimeError) as exc:
         raise _fail(path, field, f"not a readable array ({quoted(str(exc), 80)})") from None
     return np.frombuffer(data, dtype=got_dtype).reshape(got_shape)
 
