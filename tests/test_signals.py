@@ -49,17 +49,31 @@ _WRAPPER = """
 import os, signal, sys
 SIG = getattr(signal, sys.argv.pop(1))
 WHERE = sys.argv.pop(1)
-def kill_after(fn):
+TWICE = WHERE.endswith("-twice")
+WHERE = WHERE.removesuffix("-twice")
+def kill_after(fn, once=False):
+    done = []
     def wrapped(*a, **k):
         out = fn(*a, **k)
-        os.kill(os.getpid(), SIG)
+        if not (once and done):
+            done.append(1)
+            os.kill(os.getpid(), SIG)
         return out
+    return wrapped
+def kill_before(fn):
+    def wrapped(*a, **k):
+        os.kill(os.getpid(), SIG)  # a second signal while the cleanup runs
+        return fn(*a, **k)
     return wrapped
 if WHERE == "write_bytes":
     import pathlib
     pathlib.Path.write_bytes = kill_after(pathlib.Path.write_bytes)
+    if TWICE:
+        pathlib.Path.unlink = kill_before(pathlib.Path.unlink)
 elif WHERE == "fsync":
     os.fsync = kill_after(os.fsync)
+elif WHERE == "replace":  # right after the first of the firmware's renames
+    os.replace = kill_after(os.replace, once=True)
 from navtool.cli.main import cli
 cli(prog_name="navtool")
 """
@@ -100,14 +114,15 @@ def test_handlers_raise_interrupted_and_are_restored():
     assert not isinstance(exc, Exception)  # `except Exception` does not swallow it
 
 
-@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGINT", 130)])
-def test_plan_interrupted_inside_the_write(tmp_path, sig, code):
+@pytest.mark.parametrize("sig, code, where", [("SIGTERM", 143, "write_bytes"),
+                                             ("SIGINT", 130, "write_bytes"),
+                                             ("SIGINT", 130, "write_bytes-twice")])
+def test_plan_interrupted_inside_the_write(tmp_path, sig, code, where):
     (tmp_path / "m.toml").write_text(MISSION)
     old = b"the previous plan\n"
     (tmp_path / "m.plan.json").write_bytes(old)
     before = folder_digest(tmp_path)
-    res = _run_wrapped(sig, "write_bytes", "plan", "m.toml", "-o", "m.plan.json",
-                       cwd=tmp_path)
+    res = _run_wrapped(sig, where, "plan", "m.toml", "-o", "m.plan.json", cwd=tmp_path)
     assert res.returncode == code, res.stderr
     assert res.stderr.strip().splitlines() == [f"navtool: interrupted ({sig})"], res.stderr
     assert "Aborted" not in res.stderr + res.stdout
@@ -144,6 +159,24 @@ def test_export_firmware_sigterm_removes_the_staging_folder(tmp_path, planned, e
     assert res.returncode == 143, res.stderr
     assert res.stderr.strip().splitlines() == ["navtool: interrupted (SIGTERM)"]
     assert folder_digest(tmp_path) == before  # no .fw.* folder, old files untouched
+    assert not list(tmp_path.glob(".fw.*"))
+
+
+def test_export_firmware_replaces_all_files_or_none(tmp_path, planned):
+    # SIGTERM right after the first rename into an existing folder: the signal is held
+    # back until every file is in place, so the folder never mixes old and new files
+    plan = tmp_path / "p.plan.json"
+    plan.write_bytes(planned.read_bytes())
+    fw = tmp_path / "fw"
+    fw.mkdir()
+    names = ("navtool_controller.h", "navtool_controller.c", "README.md")
+    for name in names:
+        (fw / name).write_text(f"old {name}\n")
+    res = _run_wrapped("SIGTERM", "replace", "export-firmware", plan, "-o", fw,
+                       "--no-measure", cwd=tmp_path)
+    assert res.returncode == 143, res.stderr
+    assert res.stderr.strip().splitlines() == ["navtool: interrupted (SIGTERM)"]
+    assert all(not (fw / n).read_text().startswith("old ") for n in names)
     assert not list(tmp_path.glob(".fw.*"))
 
 

@@ -63,7 +63,7 @@ MAX_MAP_CELLS = 4_000_000
 #: goal or start radius if smaller (``--max-extent-ratio``). OMPL's motion check samples
 #: a segment every min(c/2, extent/400) (navtool.io.ompl_planner), so its work grows
 #: with extent/c, and legs shrink to the goal radius near the goal: 4000 is 400 m of
-#: workspace at 0.1 m. (Shipped missions: 80–175.)
+#: workspace at 0.1 m. (Shipped missions: 40–175.)
 MAX_EXTENT_RATIO = 4_000.0
 #: Memory a plan may need by :func:`memory_estimate` (``--max-memory``, bytes).
 MAX_MEMORY_BYTES = 4 * 2**30
