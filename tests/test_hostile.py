@@ -816,3 +816,15 @@ def test_maps_shipped_with_the_project_still_read():
         pytest.skip("shared maps not present")
     grid = load_nav2_map(MAPS / "turtlebot3_world" / "map.yaml")
     assert grid.rows == 384
+
+
+@pytest.mark.parametrize("table_id", ["si1-c0p5-e0p05", "si2-b1-p2"])
+def test_tables_build_reproduces_the_shipped_bytes(tmp_path, table_id):
+    from navtool.core.catalog import build_table, default_catalog
+
+    spec = next(s for s in default_catalog() if s.id == table_id)
+    digest = save_table(build_table(spec), tmp_path / f"{table_id}.npz")
+    entry = next(e for e in json.loads((TABLES / "catalog.json").read_text())["tables"]
+                 if e["id"] == table_id)
+    assert digest == entry["sha256"]
+    assert (tmp_path / f"{table_id}.npz").read_bytes() == (TABLES / entry["file"]).read_bytes()

@@ -12,6 +12,12 @@ from navtool.io import limits as _limits
 __all__ = ["plan"]
 
 
+def _not_nan(value: float) -> float:
+    if value != value:  # NaN passes click's range check
+        raise click.BadParameter("expected a number >= 1, got nan")
+    return value
+
+
 @click.command()
 @click.argument("mission", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -27,7 +33,7 @@ __all__ = ["plan"]
 @click.option("--max-map-cells", type=click.IntRange(min=1), show_default=True,
               default=_limits.MAX_MAP_CELLS, help="Budget: cells (rows × columns) of the map.")
 @click.option("--max-extent-ratio", type=click.FloatRange(min=1.0), show_default=True,
-              default=_limits.MAX_EXTENT_RATIO,
+              default=_limits.MAX_EXTENT_RATIO, callback=lambda c, p, v: _not_nan(v),
               help="Budget: workspace extent over clearance (OMPL's motion-check work).")
 @click.option("--max-memory", type=click.IntRange(min=1), show_default=True,
               default=_limits.MAX_MEMORY_BYTES,
