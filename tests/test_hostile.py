@@ -828,3 +828,18 @@ def test_tables_build_reproduces_the_shipped_bytes(tmp_path, table_id):
                  if e["id"] == table_id)
     assert digest == entry["sha256"]
     assert (tmp_path / f"{table_id}.npz").read_bytes() == (TABLES / entry["file"]).read_bytes()
+
+
+def test_picture_suffixes_are_what_matplotlib_writes(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from navtool.io.outputs import IMAGE_SUFFIXES
+    from navtool.io.pictures import draw_table
+
+    supported = Figure().canvas.get_supported_filetypes()
+    assert {s[1:] for s in IMAGE_SUFFIXES} <= set(supported)
+    draw_table(annulus_table(8), tmp_path / "t.PNG")  # the type is the suffix, any case
+    assert (tmp_path / "t.PNG").read_bytes()[:4] == b"\x89PNG"

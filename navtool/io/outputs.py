@@ -126,8 +126,9 @@ def check_output(path: str | Path, *, option: str, inputs: Iterable[str | Path] 
         Any point of the module's rule is violated.
     """
     target = resolve_output(path, option)
-    if image and target.suffix.lower() not in IMAGE_SUFFIXES:
-        raise _fail(path, option, f"unknown picture type {target.suffix or '(no suffix)'!r}; "
+    suffix = Path(path).suffix  # the picture's type is the name's, as written
+    if image and suffix.lower() not in IMAGE_SUFFIXES:
+        raise _fail(path, option, f"unknown picture type {suffix or '(no suffix)'!r}; "
                     f"expected one of {', '.join(s[1:] for s in IMAGE_SUFFIXES)}")
     for inp in inputs:
         if inp is not None and same_file(target, inp):

@@ -113,17 +113,28 @@ def read_capped(path: str | Path, kind: str, max_bytes: int | None = None) -> by
     """
     path = Path(path)
     cap = MAX_FILE_BYTES[kind] if max_bytes is None else int(max_bytes)
-    st = check_regular_file(path, kind)
-    if st.st_size > cap:
-        raise LimitError(f"{kind} file of {st.st_size:,} bytes exceeds the limit of "
-                         f"{cap:,} bytes", file=str(path))
+    check_regular_file(path, kind)
     try:
-        with open(path, "rb") as fh:  # read what stat saw, and one byte to see growth
-            data = fh.read(min(st.st_size, cap) + 1)
+        # non-blocking open, then fstat of what was opened: a file swapped for a FIFO
+        # after the check above cannot make the read wait forever
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
     except OSError as exc:
         raise InputError(f"cannot read {kind} file: {exc.strerror or exc}",
                          file=str(path)) from None
-    if len(data) > st.st_size:  # grew while we read it
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"is {_kind(st.st_mode)}, not a regular file; expected a "
+                             f"{kind} file", file=str(path))
+        if st.st_size > cap:
+            raise LimitError(f"{kind} file of {st.st_size:,} bytes exceeds the limit of "
+                             f"{cap:,} bytes", file=str(path))
+        try:  # what fstat saw, and one byte more to notice growth
+            data = fh.read(st.st_size + 1)
+        except OSError as exc:
+            raise InputError(f"cannot read {kind} file: {exc.strerror or exc}",
+                             file=str(path)) from None
+    if len(data) > st.st_size:
         raise InputError(f"{kind} file changed while it was read", file=str(path))
     return data
 
