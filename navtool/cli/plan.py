@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, quiet, safe_text
+from navtool.cli.options import json_option, plot_option, tables_option
 from navtool.io import limits as _limits
 
 __all__ = ["plan"]
@@ -23,11 +24,9 @@ def _not_nan(value: float) -> float:
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to write plan.json (default: MISSION's name with .plan.json, "
                    "in the current folder).")
-@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Draw obstacles, path, waypoints, goal sets and domains to this image.")
-@click.option("--json", "as_json", is_flag=True, help="Print the plan as JSON on stdout.")
-@click.option("--tables", "tables_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=None, help="Catalog folder (default: the shipped tables/).")
+@plot_option("Draw obstacles, path, waypoints, goal sets and domains to this image.")
+@json_option("Print the plan as JSON on stdout.")
+@tables_option()
 @click.option("--max-obstacles", type=click.IntRange(min=0), show_default=True,
               default=_limits.MAX_OBSTACLES, help="Budget: explicit obstacles in the mission.")
 @click.option("--max-map-cells", type=click.IntRange(min=1), show_default=True,
@@ -46,11 +45,8 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     Budgets (docs/hostile-input.md) are checked when the mission is read; beyond one
     the mission is refused with one line naming the limit and its flag.
     """
-    from navtool.io.catalog_file import Catalog
-    from navtool.io.mission import load_mission
+    import navtool
     from navtool.io.outputs import check_output
-    from navtool.io.plan_file import write_plan
-    from navtool.planning import plan_mission
 
     out = output or Path(mission.stem + ".plan.json")
     check_output(out, option="-o", inputs=[mission])
@@ -58,28 +54,19 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
         check_output(plot, option="--plot", inputs=[mission, out], image=True)
     limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
                             max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
-    m = load_mission(mission, limits)
-    catalog = Catalog.open(tables_dir)
-    from navtool.errors import GeometryError, PlanningError
-
+    m = navtool.load_mission(mission, limits=limits)
     show = not quiet() and not as_json
-    try:
-        if show:
-            with err_console().status("planning …") as status:
-                result = plan_mission(m, catalog,
-                                      progress=lambda msg: status.update(msg + " …"))
-        else:
-            result = plan_mission(m, catalog)
-    except (PlanningError, GeometryError) as exc:
-        # like every other failure, say which mission it is about
-        raise type(exc)(f"{mission}: {exc}") from None
-    write_plan(result.plan, out)
+    if show:
+        with err_console().status("planning …") as status:
+            result = navtool.plan(m, tables=tables_dir,
+                                  progress=lambda msg: status.update(msg + " …"))
+    else:
+        result = navtool.plan(m, tables=tables_dir)
+    result.save(out)
     if plot is not None:
-        from navtool.io.pictures import draw_plan
-
-        draw_plan(result.plan, plot, result.free_geometry)
+        result.draw(plot)
     if as_json:
-        print_json(result.plan)
+        print_json(result.data)
         return
     if quiet():
         return
@@ -87,31 +74,50 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
 
 
 def _print_legs(result, out: Path, plot: Path | None) -> None:
-    from rich.table import Table as RichTable
+    """Print the legs as a table.
 
-    p = result.plan
-    t = RichTable(title=f"{safe_text(p['mission']['name'] or p['mission']['file'])}: "
-                        f"{len(p['legs'])} legs")
-    for col in ("leg", "from", "to", "goal r", "domain (semi-axes, p, angle)", "table",
-                "E[cost] = −log g"):
-        t.add_column(col, justify="left" if col in ("table", "from", "to") else "right")
+    Narrow terminals (< 100 columns) drop the 'from' column (leg i starts where leg
+    i − 1 ends) and the domain's angle, and shorten the headers. Ids are never cut.
+    """
+    from navtool.cli.common import is_narrow, new_table
+
+    p = result.data
+    c = console()
+    narrow = is_narrow(c)
+    t = new_table(c, f"{safe_text(p['mission']['name'] or p['mission']['file'])}: "
+                     f"{len(p['legs'])} legs")
+    kappa = any("kappa_ratio" in leg["table"] for leg in p["legs"])
+    cols = ["leg"] + ([] if narrow else ["from"]) + [
+        "to", "r" if narrow else "goal r",
+        "domain a×b p" if narrow else "domain (semi-axes, p, angle)", "table"] + (
+        ["κ×"] if kappa else []) + ["E\\[cost]" if narrow else "E\\[cost] = −log g"]
+    ids = max(len(leg["table"]["id"]) for leg in p["legs"])
+    for col in cols:
+        left = col in ("table", "from", "to")
+        t.add_column(col, justify="left" if left else "right",
+                     no_wrap=narrow or col == "table",
+                     min_width=ids if col == "table" else None)
 
     def pt(v):
         return "(" + ", ".join(f"{x:.3g}" for x in v) + ")"
 
     for leg in p["legs"]:
         dom = leg["domain"]
-        shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f", p={dom['exponent']:g}"
-        if "angle" in dom:
-            shape += f", {dom['angle']:.2f} rad"
-        tab = safe_text(leg["table"]["id"])
-        if "kappa_ratio" in leg["table"]:
-            tab += f" (κ×{leg['table']['kappa_ratio']:.2f})"
+        if narrow:  # the angle is in plan.json and in the picture
+            shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f" p{dom['exponent']:g}"
+        else:
+            shape = "×".join(f"{a:.3g}" for a in dom["semi_axes"]) + f", p={dom['exponent']:g}"
+            if "angle" in dom:
+                shape += f", {dom['angle']:.2f} rad"
         cost = leg.get("expected_cost")
-        t.add_row(str(leg["index"]), pt(leg["start"]["center"]), pt(leg["goal"]["center"]),
-                  f"{leg['goal']['radius']:.3g}", shape, tab,
-                  "" if cost is None else f"{cost:.3f}")
-    c = console()
+        row = [str(leg["index"])] + ([] if narrow else [pt(leg["start"]["center"])]) + [
+            pt(leg["goal"]["center"]), f"{leg['goal']['radius']:.3g}", shape,
+            safe_text(leg["table"]["id"])]
+        if kappa:
+            ratio = leg["table"].get("kappa_ratio")
+            row.append("" if ratio is None else f"{ratio:.2f}")
+        row.append("" if cost is None else f"{cost:.3f}")
+        t.add_row(*row)
     c.print(t)
     c.print(f"OMPL {result.ompl_seconds:.2f} s, domain fitting {result.fitting_seconds:.2f} s; "
             f"wrote {safe_text(out)}" + (f" and {safe_text(plot)}" if plot else ""))

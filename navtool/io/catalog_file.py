@@ -10,6 +10,7 @@ against the catalog's id and leg.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from dataclasses import dataclass, field
@@ -24,6 +25,8 @@ from navtool.io.table_file import TABLE_ID, canonical_leg_from_json, load_table
 
 _HEX64 = re.compile(r"[0-9a-f]{64}")
 _FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,250}\.npz")
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["CATALOG_FORMAT", "CatalogEntry", "Catalog", "default_tables_dir"]
 
@@ -153,6 +156,10 @@ class Catalog:
                                  f"leg than the catalog's entry {entry.id!r}",
                                  file=str(self.directory / "catalog.json"))
             self._cache[table_id] = table
+            _log.info("table %s: read %s (sha256 %s… verified)", table_id, entry.file,
+                      entry.sha256[:12])
+        else:
+            _log.info("table %s: cache hit (already in memory)", table_id)
         return self._cache[table_id]
 
     def shapes(self, model: str, dim: int) -> list[CanonicalLeg]:
@@ -174,8 +181,12 @@ class Catalog:
             raise TableError("no table in the catalog has this geometry",
                              file=str(self.directory / "catalog.json"))
         if shape.model != "dubins":
+            _log.debug("table %s: the one table of its geometry", matches[0].id)
             return matches[0], 1.0
         if kappa is None or not kappa > 0:
             raise ValueError("a car leg needs kappa > 0 to select a table")
         best, ratio = nearest_kappa([e.leg.kappa for e in matches], kappa)
-        return next(e for e in matches if e.leg.kappa == best), ratio
+        chosen = next(e for e in matches if e.leg.kappa == best)
+        _log.info("table %s selected for κ = %.4g (nearest of %d, κ_table/κ_leg = %.3g)",
+                  chosen.id, kappa, len(matches), ratio)
+        return chosen, ratio

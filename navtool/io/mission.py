@@ -27,11 +27,13 @@ import numpy as np
 import shapely
 
 from navtool.core.models import DubinsCar, SingleIntegrator
-from navtool.errors import FormatError, InputError
+from navtool.errors import FormatError, InputError, LimitError
+from navtool.io.geojson_map import GeoJSONMap
 from navtool.io.limits import (
     CONTROL_RATE_RANGE,
     INPUT_BOUND_RANGE,
     MAX_ABS_COORDINATE,
+    MAX_FILE_BYTES,
     MAX_PLANNER_ITERATIONS,
     MAX_SEED,
     SIGMA_RANGE,
@@ -179,6 +181,9 @@ class Mission:
         The OMPL planner choice.
     law
         The ``[law]`` choices (auto by default).
+    vector_map
+        The GeoJSON map (``workspace.geojson``, :mod:`navtool.io.geojson_map`) or
+        ``None``; its file is also ``map_path``.
     """
 
     source: Path
@@ -200,10 +205,13 @@ class Mission:
     start_radius: float
     planner: PlannerSpec = field(default_factory=PlannerSpec)
     law: LawChoice = field(default_factory=LawChoice)
+    vector_map: GeoJSONMap | None = None
 
     @cached_property
     def map_geometry(self) -> shapely.MultiPolygon | None:
-        """Blocked map cells as world geometry (``None`` without a map)."""
+        """Blocked map cells (or GeoJSON obstacles) as world geometry, else ``None``."""
+        if self.vector_map is not None:
+            return self.vector_map.obstacle_geometry(self.boundary)
         if self.occupancy is None:
             return None
         return occupancy_to_geometry(self.occupancy,
@@ -415,14 +423,15 @@ def _parse_obstacle(ck: _Checker, item: Any, key: str, dim: int) -> Obstacle:
 
 _TOP = {"format", "name", "workspace", "vehicle", "mission", "planner", "law"}
 _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
-              "map_origin", "map_cell_size"}
+              "map_origin", "map_cell_size", "geojson", "geojson_origin", "geojson_role"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin"}
 _LAW = {"margin", "input_cap"}
 
 
-def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
+def load_mission(path: str | Path, limits: Limits | None = None, *,
+                 text: str | bytes | None = None) -> Mission:
     """Read and validate a mission file.
 
     Parameters
@@ -433,6 +442,10 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
         Planning budgets (:class:`navtool.io.limits.Limits`; default: the documented
         defaults): obstacle count, map cells, extent over clearance and the memory
         estimate are checked before any geometry is built.
+    text
+        The file's content, when the mission is held in memory (``path`` then only
+        names it in messages and anchors relative map paths); at most the mission
+        file's byte limit.
 
     Returns
     -------
@@ -451,7 +464,13 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
     """
     path = Path(path)
     limits = limits or Limits()
-    raw = read_capped(path, "mission")
+    if text is None:
+        raw = read_capped(path, "mission")
+    else:
+        raw = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+        if len(raw) > MAX_FILE_BYTES["mission"]:
+            raise LimitError(f"mission text of {len(raw):,} bytes exceeds the limit of "
+                             f"{MAX_FILE_BYTES['mission']:,} bytes", file=str(path))
     doc = parse_toml(raw, path, "mission file")
     ck = _Checker(path)
     fmt = doc.get("format")
@@ -486,26 +505,41 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
         try:
             occupancy = load_map(map_path, origin=origin, cell_size=cell,
                                  max_cells=limits.max_map_cells)
-        except InputError as exc:
-            raise InputError(f"bad map: {exc}", file=str(path), field="workspace.map") \
+        except InputError as exc:  # the same kind (a LimitError stays one)
+            raise type(exc)(f"bad map: {exc}", file=str(path), field="workspace.map") \
                 from exc
     else:
         for k in ("map_origin", "map_cell_size", "unknown_is_occupied"):
             if k in ws:
                 raise ck.fail(f"workspace.{k}", "only allowed together with workspace.map")
+    vector_map = None
+    if "geojson" in ws:  # polygons in lon/lat or metres (navtool.io.geojson_map)
+        from navtool.io.geojson_map import geojson_from_mission
+
+        if "map" in ws:
+            raise ck.fail("workspace.geojson", "give workspace.map or workspace.geojson, "
+                          "not both")
+        vector_map = geojson_from_mission(ck, ws, path)
+        map_path = vector_map.source
+    else:
+        for k in ("geojson_origin", "geojson_role"):
+            if k in ws:
+                raise ck.fail(f"workspace.{k}", "only allowed together with "
+                              "workspace.geojson")
     unknown_occ = ck.boolean(ws.get("unknown_is_occupied", True),
                              "workspace.unknown_is_occupied")
     if "bounds" in ws:
         dim, bounds, boundary = _parse_bounds(ck, ws["bounds"], "workspace.bounds")
-        if occupancy is not None and dim != 2:
+        if (occupancy is not None or vector_map is not None) and dim != 2:
             raise ck.fail("workspace.bounds", "a map needs a 2-D workspace")
-    elif occupancy is not None:
+    elif occupancy is not None or vector_map is not None:
         dim = 2
-        boundary = occupancy.extent()
+        boundary = occupancy.extent() if occupancy is not None else vector_map.extent()
         b = boundary.bounds
         bounds = np.array([b[:2], b[2:]], dtype=float)
     else:
-        raise ck.fail("workspace.bounds", "missing required key (or give workspace.map)")
+        raise ck.fail("workspace.bounds", "missing required key (or give workspace.map or "
+                      "workspace.geojson)")
     clearance = ck.nonnegative(ws.get("clearance", 0.0), "workspace.clearance")
     obs_raw = ws.get("obstacles", [])
     if not isinstance(obs_raw, list):
@@ -601,7 +635,8 @@ def load_mission(path: str | Path, limits: Limits | None = None) -> Mission:
         bounds=bounds, boundary=boundary, clearance=clearance, obstacles=obstacles,
         map_path=map_path, occupancy=occupancy, unknown_is_occupied=unknown_occ,
         vehicle=vehicle, control_rate=rate, start=start, goal=goal,
-        goal_radius=goal_radius, start_radius=start_radius, planner=spec, law=law)
+        goal_radius=goal_radius, start_radius=start_radius, planner=spec, law=law,
+        vector_map=vector_map)
     _check_memory(mission, limits)
     _check_reachable(ck, mission)
     return mission
@@ -617,6 +652,10 @@ def _check_memory(m: Mission, limits: Limits) -> None:
     if m.occupancy is not None:
         cells = m.occupancy.rows * m.occupancy.cols
         edges += 4 * blocked_runs(m.occupancy.blocked_mask(m.unknown_is_occupied))
+    if m.vector_map is not None:  # GeoJSON polygons: their vertices
+        for geom in (m.vector_map.obstacles, m.vector_map.free):
+            if geom is not None:
+                edges += int(shapely.get_num_coordinates(geom))
     limits.check_memory(memory_estimate(round_obstacles=round_obstacles, edges=edges,
                                         map_cells=cells), file=str(m.source))
 
