@@ -144,6 +144,19 @@ def test_sigterm_keeps_a_checkpoint_and_resume_finishes_it(plan_1d, tmp_path):
     proc = subprocess.Popen([*exe, "-q", "certify", str(plan_1d), "--paths", "400000",
                              "--no-grid", "-o", str(out)], stderr=subprocess.PIPE,
                             text=True, cwd=tmp_path)
+    # wait until the handlers are installed (a loaded machine imports slowly), then
+    # let it sample for a while
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            status = open(f"/proc/{proc.pid}/status").read()
+        except OSError:
+            break
+        caught = int(next(ln.split()[1] for ln in status.splitlines()
+                          if ln.startswith("SigCgt:")), 16)
+        if caught & (1 << (signal.SIGTERM - 1)):
+            break
+        time.sleep(0.05)
     time.sleep(3.0)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)

@@ -443,3 +443,50 @@ def test_fuzz_tablespec(doc):
 
     with tempfile.TemporaryDirectory() as tmp:
         accepts_or_refuses(load_tablespec, _write(Path(tmp), "s.toml", to_toml(doc)))
+
+
+# ------------------------------------------------- GeoJSON and image maps (Pillow)
+GEOJSON_DOC = {
+    "type": "FeatureCollection",
+    "crs": {"type": "name", "properties": {"name": "navtool:metres"}},
+    "features": [
+        {"type": "Feature", "properties": {"role": "obstacle"},
+         "geometry": {"type": "Polygon",
+                      "coordinates": [[[1.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0],
+                                       [1.0, 1.0]]]}},
+        {"type": "Feature", "properties": {"role": "free"},
+         "geometry": {"type": "Polygon",
+                      "coordinates": [[[0.0, 0.0], [5.0, 0.0], [5.0, 4.0], [0.0, 4.0],
+                                       [0.0, 0.0]]]}},
+    ],
+}
+
+
+def _geojson_reader(path: Path):
+    from navtool.io.geojson_map import load_geojson_map
+
+    return load_geojson_map(path)
+
+
+@FUZZ
+@given(doc=mutated(GEOJSON_DOC))
+def test_fuzz_geojson_values(doc):
+    with tempfile.TemporaryDirectory() as tmp:
+        accepts_or_refuses(_geojson_reader, _write(Path(tmp), "m.geojson", json.dumps(doc)))
+
+
+def _png() -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.full((10, 12), 254, dtype=np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+@FUZZ
+@given(data=byte_mutated(_png()))
+def test_fuzz_map_image(data):
+    from navtool.io.map_image import read_map_image
+
+    with tempfile.TemporaryDirectory() as tmp:
+        accepts_or_refuses(read_map_image, _write(Path(tmp), "m.png", data))

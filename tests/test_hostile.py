@@ -696,7 +696,8 @@ def test_checkerboard_map_refused_by_the_memory_estimate(tmp_path):
 # --------------------------------------------------------------- 5. output paths
 def test_output_equal_to_an_input_is_refused(work):
     refused(work, ["plan", "m.toml", "-o", "m.toml"], 1, "-o m.toml", "is the input file")
-    refused(work, ["plan", "m.toml", "-o", "p.json", "--plot", "m.toml"], 1, "--plot")
+    refused(work, ["plan", "m.toml", "-o", "p.png", "--plot", "p.png"], 1, "--plot p.png",
+            "is also the output p.png")
     refused(work, ["certify", "p.json", "-o", "p.json", "--tables", "tables"], 1,
             "-o p.json", "is the input file")
     os.symlink("m.toml", work / "alias.toml")
@@ -707,11 +708,18 @@ def test_output_equal_to_an_input_is_refused(work):
 
 
 def test_plot_type_checked_before_anything_is_written(work):
-    refused(work, ["plan", "m.toml", "-o", "new.json", "--plot", "x.xyz"], 1,
-            "--plot x.xyz", "unknown picture type '.xyz'")
-    refused(work, ["certify", "p.json", "--tables", "tables", "--plot", "x.xyz"], 1,
-            "unknown picture type")
-    refused(work, ["tables", "show", "si2-b1-p2", "--plot", "x"], 1, "(no suffix)")
+    # a bad argument (exit 2), refused while the command line is read
+    refused(work, ["plan", "m.toml", "-o", "new.json", "--plot", "x.xyz"], 2,
+            "--plot", "unknown picture format '.xyz'")
+    refused(work, ["certify", "p.json", "--tables", "tables", "--plot", "x.xyz"], 2,
+            "unknown picture format")
+    refused(work, ["tables", "show", "si2-b1-p2", "--plot", "x"], 2, "'(none)'")
+    # the same rule where no option parser stands in front (the output module itself)
+    from navtool.errors import InputError
+    from navtool.io.outputs import check_output
+
+    with pytest.raises(InputError, match="unknown picture type '.xyz'"):
+        check_output(work / "x.xyz", option="--plot", image=True)
 
 
 def test_fifo_and_folder_outputs_are_refused(work):

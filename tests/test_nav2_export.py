@@ -272,7 +272,7 @@ def test_errors_are_one_line_and_write_nothing(free_plan, map_plan, tmp_path):
     target = tmp_path / "file"
     target.write_text("keep")
     res = export(free_plan, target)
-    assert res.exit_code == 1 and "not a directory" in res.output
+    assert res.exit_code == 1 and "not a folder" in res.output
     assert target.read_text() == "keep"
     # bad arguments exit 2
     assert export(free_plan, tmp_path / "e", "--resolution", "0").exit_code == 2

@@ -51,11 +51,11 @@ SIG = getattr(signal, sys.argv.pop(1))
 WHERE = sys.argv.pop(1)
 TWICE = WHERE.endswith("-twice")
 WHERE = WHERE.removesuffix("-twice")
-def kill_after(fn, once=False):
+def kill_after(fn, once=False, only=None):
     done = []
     def wrapped(*a, **k):
         out = fn(*a, **k)
-        if not (once and done):
+        if not (once and done) and (only is None or only in str(a[-1])):
             done.append(1)
             os.kill(os.getpid(), SIG)
         return out
@@ -73,7 +73,7 @@ if WHERE == "write_bytes":
 elif WHERE == "fsync":
     os.fsync = kill_after(os.fsync)
 elif WHERE == "replace":  # right after the first of the firmware's renames
-    os.replace = kill_after(os.replace, once=True)
+    os.replace = kill_after(os.replace, once=True, only="navtool_controller")
 from navtool.cli.main import cli
 cli(prog_name="navtool")
 """

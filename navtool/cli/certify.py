@@ -109,7 +109,7 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
                          + ".certificate.json")
     check_output(out, option="-o", inputs=[plan])
     if plot is not None:
-        check_output(plot, option="--plot", inputs=[plan, out], image=True)
+        check_output(plot, option="--plot", inputs=[plan], others=[out], image=True)
     show = not quiet() and not as_json
     cp = checkpoint_path(out)
     try:

@@ -51,7 +51,7 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     out = output or Path(mission.stem + ".plan.json")
     check_output(out, option="-o", inputs=[mission])
     if plot is not None:
-        check_output(plot, option="--plot", inputs=[mission, out], image=True)
+        check_output(plot, option="--plot", inputs=[mission], others=[out], image=True)
     limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
                             max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
     m = navtool.load_mission(mission, limits=limits)

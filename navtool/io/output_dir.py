@@ -49,7 +49,7 @@ def write_directory_atomically(files: Mapping[str, str | bytes], output: str | P
     for name in files:
         if Path(name).name != name or name in ("", ".", ".."):
             raise ValueError(f"not a plain file name: {name!r}")
-    output = check_output_folder(output, option="-o", names=files)
+    output = check_output_folder(output, option=None, names=files)
     parent = output.parent if output.parent != Path("") else Path(".")
     umask = current_umask()
     staging: Path | None = None

@@ -106,7 +106,7 @@ def _writable_folder(folder: Path, path: str | Path, option: str | None) -> None
 
 
 def check_output(path: str | Path, *, option: str, inputs: Iterable[str | Path] = (),
-                 image: bool = False) -> Path:
+                 image: bool = False, others: Iterable[str | Path] = ()) -> Path:
     """Check an output file before any work is done; return the file to write.
 
     Parameters
@@ -117,6 +117,8 @@ def check_output(path: str | Path, *, option: str, inputs: Iterable[str | Path] 
         The option that named it (``"-o"``, ``"--plot"``), for the message.
     inputs
         Files the command reads: the output may not be any of them.
+    others
+        The command's other outputs: the output may not be any of them either.
     image
         The output is a picture: its suffix must be one of :data:`IMAGE_SUFFIXES`.
 
@@ -133,11 +135,14 @@ def check_output(path: str | Path, *, option: str, inputs: Iterable[str | Path] 
     for inp in inputs:
         if inp is not None and same_file(target, inp):
             raise _fail(path, option, f"is the input file {inp}; choose another output")
+    for other in others:
+        if other is not None and same_file(target, other):
+            raise _fail(path, option, f"is also the output {other}; choose another name")
     _writable_folder(target.parent, path, option)
     return target
 
 
-def check_output_folder(path: str | Path, *, option: str,
+def check_output_folder(path: str | Path, *, option: str | None,
                         names: Iterable[str] = ()) -> Path:
     """Check an output folder (firmware) before any work is done; return it.
 
