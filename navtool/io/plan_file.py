@@ -396,6 +396,9 @@ def _law_from_json(law: dict, reader: _Reader, where: str) -> tuple[float, float
     if not 4 <= cells <= 4096 or not 0 <= heading <= 1024:
         raise reader.fail(f"{where}.table.cells", "expected 4..4096 cells (heading 0..1024)")
     reader.hex64(table, "sha256", f"{where}.table")
+    push = reader.number(table, "wall_push", f"{where}.table")
+    if push < 0:
+        raise reader.fail(f"{where}.table.wall_push", "expected a number >= 0")
     return margin, scale, table
 
 
@@ -407,7 +410,8 @@ def _law_table(spec: dict, reader: _Reader, where: str):
     leg = canonical_leg_from_json(
         spec["leg"], lambda f, m: reader.fail(f"{where}.leg.{f}" if f else f"{where}.leg", m))
     try:
-        table, _ = solved_table(leg, spec["cells"], spec["heading_cells"], spec["sha256"])
+        table, _ = solved_table(leg, spec["cells"], spec["heading_cells"], spec["sha256"],
+                                wall_push=float(spec["wall_push"]))
     except TableError as exc:
         raise reader.fail(where, exc.detail) from None
     return table
