@@ -10,33 +10,41 @@ temporary file is removed and the target is left as it was.
 from __future__ import annotations
 
 import os
-import signal
 import tempfile
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 
 from navtool.errors import InputError
+from navtool.interrupts import deferred
 from navtool.io.outputs import resolve_output
 
 __all__ = ["atomic_write", "atomic_write_text", "atomic_write_bytes", "current_umask",
-           "signals_deferred"]
+           "signals_deferred", "finish_cleanup"]
 
-_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+#: Hold SIGINT/SIGTERM back for a few statements (:func:`navtool.interrupts.deferred`):
+#: between creating a temporary file and recording its name, and around renames.
+signals_deferred = deferred
 
 
-@contextmanager
-def signals_deferred() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM back for a few statements; deliver them on exit.
+def finish_cleanup(cleanup: Callable[[], None]) -> None:
+    """Run ``cleanup`` to its end even if an Interrupted arrives meanwhile; then re-raise.
 
-    Used between creating a temporary file and recording its name for cleanup, and
-    around the final rename, so an interruption never leaves a temporary file behind.
+    A signal that arrives while a cleanup runs raises in the middle of it
+    (``shutil.rmtree`` and ``Path.unlink`` are Python code). The command line raises
+    :class:`navtool.errors.Interrupted` for the first signal only, so the cleanup is run
+    again and the interruption is passed on afterwards.
     """
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    from navtool.errors import Interrupted
+
+    pending: Interrupted | None = None
+    for _ in range(3):
+        try:
+            cleanup()
+            break
+        except Interrupted as exc:
+            pending = exc
+    if pending is not None:
+        raise pending
 
 
 def current_umask() -> int:
@@ -65,7 +73,7 @@ def atomic_write(path: str | Path, writer: Callable[[Path], None]) -> None:
                 fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
                                             dir=target.parent)
                 tmp_path = Path(name)
-            os.close(fd)
+                os.close(fd)
         except OSError as exc:
             raise InputError(f"cannot write into folder {target.parent}: "
                              f"{exc.strerror or exc}", file=str(path)) from None
@@ -81,7 +89,7 @@ def atomic_write(path: str | Path, writer: Callable[[Path], None]) -> None:
                 from None
     finally:
         if tmp_path is not None:
-            tmp_path.unlink(missing_ok=True)
+            finish_cleanup(lambda: tmp_path.unlink(missing_ok=True))
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

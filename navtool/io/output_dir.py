@@ -43,7 +43,7 @@ def write_directory_atomically(files: Mapping[str, str | bytes], output: str | P
     navtool.errors.InputError
         ``output`` breaks the output rule, or cannot be written.
     """
-    from navtool.io.atomic import current_umask, signals_deferred
+    from navtool.io.atomic import current_umask, finish_cleanup, signals_deferred
     from navtool.io.outputs import check_output_folder
 
     for name in files:
@@ -80,4 +80,4 @@ def write_directory_atomically(files: Mapping[str, str | bytes], output: str | P
             raise InputError(f"cannot write ({exc.strerror})", file=str(output)) from None
     finally:
         if staging is not None:
-            shutil.rmtree(staging, ignore_errors=True)
+            finish_cleanup(lambda: shutil.rmtree(staging, ignore_errors=True))
