@@ -12,7 +12,7 @@ lands exactly on q_i and G_i = B(q_i, ℓε). Then D(ℓ) = q_i + ℓ R (D₀ �
 is convex with g₀ inside, D(ℓ) grows monotonically with ℓ, and the constraints of
 paper eq. (13) are an interval of scales:
 
-* D ⊂ free space (exact, :meth:`~navtool.core.geometry.FreeSpace.scale_limit`):
+* D ⊂ free space (exact, :meth:`~navtool.core.free_space.FreeSpace.scale_limit`):
   ℓ ≤ ℓ_free, computed directly as min over obstacle pieces of max_u N_K(u)/s(u)
   (a rigorous lower bound of the true limit; no bisection needed);
 * closure(G_{i−1}) ⊂ D: ℓ ≥ ℓ_min, the largest gauge of the vertices of a polygon
@@ -33,7 +33,7 @@ paper eq. (13) are an interval of scales:
 The placement is feasible iff ℓ_min ≤ ℓ_max = min(ℓ_free, caps)·(1 − 1e−8); the chosen
 scale is that ℓ_max, and it satisfies every constraint (the free-space bound comes with
 proving directions, the goal-set bounds are closed form or rounded outward); the placed
-domain is checked once more with :meth:`~navtool.core.geometry.FreeSpace.contains_domain`.
+domain is checked once more with :meth:`~navtool.core.free_space.FreeSpace.contains_domain`.
 
 "Maximal" domain
 ----------------
@@ -72,7 +72,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from navtool.core.geometry import ConvexBody, FreeSpace
+from navtool.core.convex import ConvexBody, gauge_bounds
+from navtool.core.free_space import FreeSpace
 from navtool.core.superellipse import Superellipse
 from navtool.core.tables import CanonicalLeg
 from navtool.core.transforms import Similarity, rotation_2d, rotation_aligning_x
@@ -80,17 +81,22 @@ from navtool.errors import GeometryError
 
 __all__ = [
     "DEFAULT_MAX_GOAL_FACTOR",
+    "DEFAULT_GOAL_FLOOR_FACTOR",
     "FittedLeg",
     "Placement",
     "ShapeGroup",
     "dedupe_shapes",
     "ball_vertices",
     "place_leg",
+    "refine_placement",
     "fit_legs",
 ]
 
 #: Default r_max = DEFAULT_MAX_GOAL_FACTOR · r_N for intermediate goal sets.
 DEFAULT_MAX_GOAL_FACTOR = 2.0
+#: Default floor DEFAULT_GOAL_FLOOR_FACTOR · r_N of intermediate goal radii (relaxed by
+#: halves where a passage leaves no room).
+DEFAULT_GOAL_FLOOR_FACTOR = 0.25
 _STRICT = 1.0 + 1e-9
 #: The chosen scale is ℓ_max·(1 − 1e−8): a relative margin under the exact limit so the
 #: independent containment check (about the domain's centre) proves it too.
@@ -233,59 +239,8 @@ def ball_vertices(dim: int) -> np.ndarray:
 
 
 def _gauge(body: ConvexBody, w: np.ndarray) -> np.ndarray:
-    """Upper bounds on the gauge γ(w) = inf{ℓ > 0 : w ∈ ℓS} of S = R(D₀ − g₀).
-
-    Along the ray y(σ) = g₀ + σ Rᵀw the convex level φ(σ) = F₀(y(σ)) − 1 is negative at
-    0 and crosses 0 once, at σ* = 1/γ. For p = 2 the root is closed form; otherwise
-    Newton's method from a point beyond the root (where some |y_k| = 1) decreases
-    monotonically to σ* (φ convex). Stepping 1e−12 below the result and
-    checking φ < 0 there certifies σ_lo ≤ σ*, hence γ ≤ 1/σ_lo. Where the check fails,
-    bisection (56 halvings) takes over.
-    """
-    w = np.atleast_2d(w)
-    norm = np.linalg.norm(w, axis=1)
-    out = np.zeros(len(w))
-    nz = norm > 0
-    if not np.any(nz):
-        return out
-    a, r, g, _ = body._arrays
-    p = 2.0 if body.dim == 1 else body.exponent
-    v = (w[nz] @ r) / a  # direction in scaled body coordinates
-    g_s = g / a
-    if p == 2.0:
-        # |g + σv|² = 1: the positive root in closed form
-        vv = np.sum(v * v, axis=1)
-        gv = v @ g_s
-        sig = (-gv + np.sqrt(np.maximum(gv * gv - vv * (g_s @ g_s - 1.0), 0.0))) / vv
-    else:
-        # |g_k + σ v_k| < 1 for every k inside D₀: a start beyond the root
-        with np.errstate(divide="ignore"):
-            sig = np.min(np.where(v != 0, (1.0 - g_s * np.sign(v)) / np.abs(v), np.inf),
-                         axis=1)
-    for _ in range(0 if p == 2.0 else 40):
-        y = g_s + sig[:, None] * v
-        ay = np.abs(y)
-        phi = np.sum(ay**p, axis=1) - 1.0
-        dphi = np.sum(p * ay ** (p - 1) * np.sign(y) * v, axis=1)
-        step = np.where(dphi > 0, phi / np.where(dphi > 0, dphi, 1.0), 0.0)
-        sig = sig - step
-        if np.all(np.abs(step) <= 1e-14 * sig):
-            break
-    lo = sig * (1.0 - 1e-12)
-    ok = body.level(lo[:, None] * w[nz]) < 1.0
-    if not np.all(ok):
-        bad = np.flatnonzero(~ok)
-        blo = np.zeros(bad.size)
-        bhi = np.full(bad.size, 2.0 * body.radius()) / norm[nz][bad]
-        for _ in range(56):
-            mid = 0.5 * (blo + bhi)
-            inside = body.level(mid[:, None] * w[nz][bad]) < 1.0
-            blo = np.where(inside, mid, blo)
-            bhi = np.where(inside, bhi, mid)
-        lo[bad] = blo
-    with np.errstate(divide="ignore"):
-        out[nz] = np.where(lo > 0, 1.0 / lo, np.inf)
-    return out
+    """Upper bounds on the gauge γ(w) (:func:`navtool.core.convex.gauge_bounds`)."""
+    return gauge_bounds(body, w)[1]
 
 
 def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
@@ -303,7 +258,8 @@ def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
 def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start_radius: float,
               goal, goal_radius_cap: float,
               angle_offsets: Sequence[float] = (0.0,),
-              feasibility_only: bool = False, start_margin: float = 0.0) -> list[Placement]:
+              feasibility_only: bool = False, start_margin: float = 0.0,
+              fast: bool = True, goal_radius_floor: float = 0.0) -> list[Placement]:
     """All feasible placements (one per trial angle) of a shape on a leg, at ℓ_max.
 
     Parameters
@@ -328,6 +284,14 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     start_margin
         m ≥ 0: require B(q_{i−1}, r_{i−1} + m) ⊂ D, so every start on ∂G_{i−1} is at
         least m from the domain's wall (disjointness still uses r_{i−1}).
+    goal_radius_floor
+        Least goal radius ℓε of the placement (intermediate legs: no tiny hand-over
+        sets), i.e. ℓ ≥ floor/ε.
+    fast
+        Use the free space's fast, rigorous (conservative) scale bound where it has one
+        (:meth:`~navtool.core.free_space.FreeSpace.fast_scale_limit`); False: the exact
+        dual bound, as tight as it gets (:func:`refine_placement` enlarges a chosen fast
+        placement to it).
 
     Returns
     -------
@@ -350,14 +314,29 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     for off in offsets:
         rot = _rotation(d, off)
         body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
-        lmin = float(_gauge(body, verts).max()) * _STRICT
+        lmin = max(float(_gauge(body, verts).max()) * _STRICT, goal_radius_floor / eps)
         if not lmin < cap:
             continue
+        quick = free.fast_scale_limit(q1, body, cap=cap, floor=lmin) if fast else None
         if feasibility_only:
-            if free.scale_limit(q1, body, cap=lmin, floor=lmin * _SHRINK) >= lmin * _SHRINK:
+            if quick is not None:
+                ok = quick * _SHRINK >= lmin
+            else:
+                ok = free.scale_limit(q1, body, cap=lmin, floor=lmin * _SHRINK) >= \
+                    lmin * _SHRINK
+            if ok:
                 offset = q1 - lmin * (rot @ g0)
                 return [Placement(group_index, Similarity.from_matrix(offset, lmin, rot),
                                   lmin, lmin)]
+            continue
+        if quick is not None:
+            # rigorous by construction (navtool/core/clearance.py): no further check
+            lmax = quick * _SHRINK
+            if not lmax >= lmin:
+                continue
+            offset = q1 - lmax * (rot @ g0)
+            out.append(Placement(group_index, Similarity.from_matrix(offset, lmax, rot),
+                                 lmin, lmax))
             continue
         lmax = free.scale_limit(q1, body, cap=cap, floor=lmin) * _SHRINK
         if not lmax >= lmin:
@@ -369,6 +348,30 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
             continue
         out.append(pl)
     return out
+
+
+def refine_placement(free: FreeSpace, group: ShapeGroup, pl: Placement, goal,
+                     cap: float) -> Placement:
+    """A chosen placement enlarged to the exact dual bound (never smaller), then checked.
+
+    The fast bound is conservative by a few raster cells; the exact
+    :meth:`~navtool.core.free_space.FreeSpace.scale_limit` (with the fast scale as its
+    floor) gives the domain back what the raster withheld. The result is verified with
+    :meth:`~navtool.core.free_space.FreeSpace.contains_domain`; if that fails the fast
+    placement (rigorous on its own) is kept.
+    """
+    leg = group.leg
+    q1 = np.asarray(goal, dtype=float).ravel()
+    rot = pl.transform.matrix
+    g0 = np.asarray(leg.goal_center, dtype=float)
+    body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
+    exact = free.scale_limit(q1, body, cap=cap) * _SHRINK
+    if not exact > pl.scale_max:
+        return pl
+    offset = q1 - exact * (rot @ g0)
+    bigger = Placement(pl.group, Similarity.from_matrix(offset, exact, rot), pl.scale_min,
+                       exact)
+    return bigger if free.contains_domain(bigger.domain(leg)) else pl
 
 
 def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
@@ -409,7 +412,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              max_goal_radius: float | None = None,
              angle_offsets: Sequence[float] = (0.0,),
              min_leg_length: float | None = None, max_leg_cost: float | None = None,
-             start_margin: float = 0.0,
+             start_margin: float = 0.0, min_goal_radius: float | None = None,
              scan_points: int = 24,
              refine_steps: int = 8, max_legs: int = 1000
              ) -> tuple[list[FittedLeg], np.ndarray]:
@@ -445,8 +448,12 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         bounded. ``None``: no bound (the farthest feasible waypoint).
     start_margin
         m ≥ 0: every start on ∂G_{i−1} must be at least m inside D_i (B(q_{i−1},
-        r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost), the pair is
-        relaxed to (m/2, c + 1), (m/4, c + 2), then (0, none) for that leg.
+        r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost, floor), the
+        triple is relaxed to (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0)
+        for that leg.
+    min_goal_radius
+        f, the least radius of an intermediate goal set (default
+        ``DEFAULT_GOAL_FLOOR_FACTOR · r_N``; at most half its cap).
     scan_points, refine_steps
         Candidate arc lengths per leg and bisection steps refining the chosen one.
     max_legs
@@ -491,7 +498,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     r_max = DEFAULT_MAX_GOAL_FACTOR * goal_radius if max_goal_radius is None \
         else float(max_goal_radius)
 
-    margin = [0.0, max_leg_cost]  # start margin and cost cap in force (set below)
+    margin = [0.0, max_leg_cost, 0.0]  # start margin, cost cap, goal floor (set below)
+    precise = [False]  # True: exact scale bounds (the fast raster found nothing)
 
     def best_placement(q0, r0, q1, rcap, final, any_only=False):
         if rcap is None:
@@ -502,17 +510,21 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             if not rcap > 0:
                 return None
         best = None
-        any_only = any_only and margin[1] is None
+        floor = 0.0 if final else min(margin[2], 0.5 * rcap)
         for gi, grp in enumerate(groups):
             for pl in place_leg(free, grp, gi, q0, r0, q1, rcap, angle_offsets,
-                                feasibility_only=any_only, start_margin=margin[0]):
-                if any_only:
+                                feasibility_only=any_only and margin[1] is None,
+                                start_margin=margin[0], fast=not precise[0],
+                                goal_radius_floor=floor):
+                if any_only and margin[1] is None:
                     return ((0.0, grp.indices[0], "any"), pl)
                 score = _score(pl, grp, q0, cost)
                 if margin[1] is not None and not score[0] <= margin[1]:
                     continue
+                if any_only:  # the first acceptable placement proves feasibility
+                    return (score, pl)
                 if best is None or score[0] < best[0][0]:
-                    best = (score, pl)
+                    best = (score, pl, rcap)
         return best
 
     # D(ℓ) ⊂ B(q_i, ℓ·radius(S)) must hold q_{i−1}: |q_i − q_{i−1}| < ℓ_cap·radius(S)
@@ -523,31 +535,43 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     legs: list[FittedLeg] = []
     waypoints = [q_start]
     q0, r0, s0 = q_start, float(start_radius), 0.0
-    # Where a passage leaves no room, the start margin and the cost cap are relaxed:
-    # (m, c), (m/2, c + 1), (m/4, c + 2), then (0, none).
+    # Where a passage leaves no room, the start margin, the cost cap and the goal floor
+    # are relaxed: (m, c, f), (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0).
     c = max_leg_cost
-    margins = [(start_margin / 2**k, None if c is None else c + k) for k in range(3)]
-    margins.append((0.0, None))
+    f = DEFAULT_GOAL_FLOOR_FACTOR * goal_radius if min_goal_radius is None \
+        else float(min_goal_radius)
+    margins = [(start_margin / 2**k, None if c is None else c + k, f / 2**k)
+               for k in range(3)]
+    margins.append((0.0, None, 0.0))
     while True:
         if len(legs) >= max_legs:
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
                                 "for the shapes")
         found = None
-        for limits in margins:
-            margin[:] = limits
-            if free.segment_free(q0, q_goal):
-                b = best_placement(q0, r0, q_goal, goal_radius, True)
-                if b is not None:
-                    found = (poly.length, q_goal, b, True)
-            if found is None:
-                found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
-                                       scan_points, refine_steps, min_leg_length)
+        for exact_pass in (False, True):
+            precise[0] = exact_pass
+            for limits in margins:
+                margin[:] = limits
+                if free.segment_free(q0, q_goal):
+                    b = best_placement(q0, r0, q_goal, goal_radius, True)
+                    if b is not None:
+                        found = (poly.length, q_goal, b, True)
+                if found is None:
+                    found = _next_waypoint(free, poly, q0, r0, s0, reach, best_placement,
+                                           scan_points, refine_steps, min_leg_length)
+                if found is not None:
+                    break
             if found is not None:
                 break
+        precise[0] = False
         if found is None:
             _raise_no_fit(free, groups, q0, r0)
-        s1, q1, (score, pl), final = found
+        s1, q1, (score, pl, rcap), final = found
         grp = groups[pl.group]
+        refined = refine_placement(free, grp, pl, q1, _scale_cap(pl, grp, q0, r0, rcap))
+        if refined is not pl:
+            pl = refined
+            score = _score(pl, grp, q0, cost)
         legs.append(FittedLeg(
             index=len(legs) + 1,
             start_center=tuple(float(v) for v in q0),
@@ -613,6 +637,14 @@ def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
     if full is None:  # pragma: no cover - feasibility at ℓ_min implies a full placement
         return None
     return lo, q, full, False
+
+
+def _scale_cap(pl: Placement, group: ShapeGroup, q0, r0: float, rcap: float) -> float:
+    """The goal-set caps of a leg on ℓ: disjoint goal sets and ℓε ≤ ``rcap``."""
+    eps = group.leg.goal_radius
+    q1 = pl.transform.to_world(np.asarray(group.leg.goal_center)[None])[0]
+    dist = float(np.linalg.norm(q1 - np.asarray(q0, dtype=float)))
+    return min((dist - r0) / eps / _STRICT, rcap / eps)
 
 
 def _raise_no_fit(free, groups, q0, r0):

@@ -9,7 +9,7 @@ that is not a mission at all) whose one-line message names the file, the dotted 
 path and what was expected. Nothing is written; nothing is unpickled.
 
 Semantic checks done on load, against the free space P = S \ (O ⊕ B_c) (paper §II,
-:mod:`navtool.core.geometry`): start and goal inside the bounds, not inside an
+:mod:`navtool.core.free_space`): start and goal inside the bounds, not inside an
 inflated obstacle, not already within the goal set, and in the same connected
 component of P (else "unreachable").
 """
@@ -117,14 +117,15 @@ class PlannerSpec:
     """Planner choice: OMPL name, iteration budget and seed (> 0), and leg rules.
 
     ``max_leg_cost`` bounds the expected cost −log g at each leg's start (legs are
-    shortened until it holds); ``start_margin`` is the least distance from the start
-    set to the domain's wall (``None``: derived from the vehicle, see navtool.planning).
+    shortened until it holds; ``None``, the default: legs as long as a domain fits);
+    ``start_margin`` is the least distance from the start set to the domain's wall
+    (``None``: derived from the vehicle, see navtool.planning).
     """
 
     name: str = "rrtstar"
     iterations: int = 20000
     seed: int = 1
-    max_leg_cost: float | None = 3.0
+    max_leg_cost: float | None = None
     start_margin: float | None = None
 
 
@@ -219,7 +220,7 @@ class Mission:
 
     @cached_property
     def _free_space(self):
-        from navtool.core.geometry import FreeSpace1D, FreeSpace2D, FreeSpace3D
+        from navtool.core.free_space import FreeSpace1D, FreeSpace2D, FreeSpace3D
 
         c = self.clearance
         if self.dim == 1:
@@ -246,7 +247,7 @@ class Mission:
         Returns
         -------
         FreeSpace1D | FreeSpace2D | FreeSpace3D
-            From :mod:`navtool.core.geometry`; map cells enter as polygons.
+            From :mod:`navtool.core.free_space`; map cells enter as polygons.
         """
         return self._free_space
 
