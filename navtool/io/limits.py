@@ -55,7 +55,7 @@ __all__ = [
 
 # -- budgets (overridable by `navtool plan` flags) -------------------------------------
 #: Explicit obstacles in a mission file (``--max-obstacles``). 10,000 circles plan;
-#: the geometry's exact distance test keeps one array of 4096 points × obstacles.
+#: the exact distance test (core/free_space.py) keeps one array of 4096 points × obstacles.
 MAX_OBSTACLES = 20_000
 #: Cells of an occupancy-grid map, rows × columns (``--max-map-cells``): 2000 × 2000.
 MAX_MAP_CELLS = 4_000_000
@@ -71,7 +71,7 @@ MAX_MEMORY_BYTES = 4 * 2**30
 #: Memory model of the planner (measured on the project's machine, Python 3.11):
 #: peak RSS of ``navtool plan missions/two_disks.toml`` (imports included), 212 MB;
 MEMORY_BASE_BYTES = 250_000_000
-#: numpy temporaries per disk/ball of FreeSpace2D.distance_to_obstacles (197 kB
+#: numpy temporaries per disk/ball of FreeSpace2D.distance_to_obstacles (197 kB, measured
 #: measured; 10,000 circles → 2.25 GB estimated, 2.4 GB observed in issue 11);
 BYTES_PER_ROUND_OBSTACLE = 200_000
 #: per straight edge of an obstacle outline (shapely lines, STRtree, union, prepared
