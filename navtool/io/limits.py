@@ -71,7 +71,7 @@ MAX_MEMORY_BYTES = 4 * 2**30
 #: Memory model of the planner (measured on the project's machine, Python 3.11):
 #: peak RSS of ``navtool plan missions/two_disks.toml`` (imports included), 212 MB;
 MEMORY_BASE_BYTES = 250_000_000
-#: numpy temporaries per disk/ball of FreeSpace2D.distance_to_obstacles (197 kB, measured
+#: numpy temporaries per disk/ball of FreeSpace2D.distance_to_obstacles (197 kB
 #: measured; 10,000 circles → 2.25 GB estimated, 2.4 GB observed in issue 11);
 BYTES_PER_ROUND_OBSTACLE = 200_000
 #: per straight edge of an obstacle outline (shapely lines, STRtree, union, prepared
