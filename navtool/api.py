@@ -76,12 +76,18 @@ class Mission:
     text: str
 
     @classmethod
-    def from_file(cls, path: PathLike) -> Mission:
-        """Read and validate a mission file (relative map paths resolve beside it)."""
-        from navtool.io.mission import load_mission as _load
+    def from_file(cls, path: PathLike, limits=None) -> Mission:
+        """Read and validate a mission file (relative map paths resolve beside it).
 
-        spec = _load(path)
-        return cls(spec, Path(path).read_bytes().decode("utf-8"))
+        ``limits``: the planning budgets (:class:`navtool.io.limits.Limits`; default:
+        the documented defaults, docs/hostile-input.md).
+        """
+        from navtool.io.mission import load_mission as _load
+        from navtool.io.reading import read_capped
+
+        raw = read_capped(path, "mission")  # read once: the text is what was validated
+        spec = _load(path, limits, text=raw)
+        return cls(spec, raw.decode("utf-8"))
 
     @classmethod
     def from_toml(cls, text: str, base: PathLike = ".") -> Mission:
@@ -332,13 +338,17 @@ class Certificate:
 
 
 # ----------------------------------------------------------------------- functions
-def load_mission(path: PathLike) -> Mission:
+def load_mission(path: PathLike, limits=None) -> Mission:
     """Read and validate a mission file.
 
     Parameters
     ----------
     path
         A ``navtool.mission/1`` TOML file (docs/mission-format.md).
+    limits
+        Planning budgets (:class:`navtool.io.limits.Limits`): obstacles, map cells,
+        extent over clearance, memory; default the documented limits
+        (docs/hostile-input.md). Beyond one: a :class:`navtool.errors.LimitError`.
 
     Returns
     -------
@@ -355,7 +365,7 @@ def load_mission(path: PathLike) -> Mission:
     >>> navtool.load_mission("missions/two_disks.toml").name
     'two disks (paper Fig. 2)'
     """
-    return Mission.from_file(path)
+    return Mission.from_file(path, limits)
 
 
 def _as_mission(mission: Mission | PathLike) -> Mission:
@@ -534,11 +544,13 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
     """
     from navtool.core.certification import certify as run_certify
     from navtool.core.closed_loop import closed_loop_table
+    from navtool.core.simulate import default_dt, default_time_cap
     from navtool.io.certificate_file import (
         certificate_json,
         read_resume_state,
         write_certificate,
     )
+    from navtool.io.limits import check_simulation_step
 
     p = _as_plan(plan)
     _model, rate, legs = p.placed_legs(tables)
@@ -550,6 +562,9 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
         opts = state.options
         seed, confidence, require = opts["seed"], opts["confidence"], opts["required"]
         dt, composable = opts["dt"], opts["composable"]
+    # a run that could not finish (tiny step, 10²³ steps) is refused in one line
+    check_simulation_step(dt if dt is not None else default_dt(legs, rate),
+                          [default_time_cap(leg) for leg in legs], file=str(plan_file))
     closed = None
     grid_seconds = [0.0]
     if grid:

@@ -37,7 +37,10 @@ def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: boo
                     no_measure: bool, tables_dir: Path | None) -> None:
     """Write the controller of PLAN as C99 (no heap, no I/O, tables in flash)."""
     import navtool
+    from navtool.firmware.generate import OUTPUT_FILES
+    from navtool.io.outputs import check_output_folder
 
+    check_output_folder(output, option="-o", names=OUTPUT_FILES)  # before any work
     fig = navtool.export_firmware(navtool.Plan.from_file(plan), output, quantize=quantize,
                                   measure=not no_measure, tables=tables_dir)
     if as_json:
@@ -54,10 +57,10 @@ def export_firmware(plan: Path, output: Path, quantize: str | None, as_json: boo
 def _print_figures(fig: dict) -> None:
     from rich.table import Table
 
-    from navtool.cli.common import console
+    from navtool.cli.common import console, safe_text
 
     out = console()
-    t = Table(title=f"firmware written to {fig['output']}", show_header=False)
+    t = Table(title=f"firmware written to {safe_text(fig['output'])}", show_header=False)
     t.add_row("legs / distinct tables", f"{fig['legs']} / {fig['tables']}")
     t.add_row("table storage", fig["quantize"])
     t.add_row("table bytes (flash)", f"{fig['table_bytes']:,}")
@@ -71,12 +74,12 @@ def _print_figures(fig: dict) -> None:
         t.add_row("host code bytes (.text)", f"{host['code']:,}")
         t.add_row("host ns per navtool_step", f"{host['ns_per_step']:.1f}")
     elif host:
-        t.add_row("host", str(host.get("skipped") or host.get("error")))
+        t.add_row("host", safe_text(host.get("skipped") or host.get("error")))
     arm = fig.get("cortex_m4f", {})
     if "text" in arm:
         t.add_row("Cortex-M4F text / data / bss",
                   f"{arm['text']:,} / {arm['data']:,} / {arm['bss']:,}")
         t.add_row("Cortex-M4F code / rodata", f"{arm['code']:,} / {arm['rodata']:,}")
     elif arm:
-        t.add_row("Cortex-M4F", str(arm.get("skipped") or arm.get("error")))
+        t.add_row("Cortex-M4F", safe_text(arm.get("skipped") or arm.get("error")))
     out.print(t)

@@ -2,50 +2,64 @@
 
 Heavy modules are imported inside the commands, so ``navtool --help`` is instant.
 Every :class:`navtool.errors.NavtoolError` becomes a one-line message and exit code 1;
-bad arguments exit 2 (click's usage errors).
+bad arguments exit 2 (click's usage errors). SIGINT and SIGTERM raise
+:class:`navtool.errors.Interrupted` while a command runs (:mod:`navtool.cli.signals`):
+cleanups run, one line ``navtool: interrupted (SIGTERM)`` goes to stderr and the exit
+code is 130 (SIGINT) or 143 (SIGTERM) — never click's "Aborted!" and exit 1.
 """
 
 from __future__ import annotations
 
 import logging
 import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import click
 
 from navtool import __version__
+from navtool.cli.common import plain_text
+from navtool.cli.signals import raise_on_signals
 from navtool.errors import Interrupted, NavtoolError
 
 __all__ = ["cli"]
 
 
-def _raise_interrupted(signum, _frame):
-    raise Interrupted(signum)
+@contextmanager
+def _numeric_warnings_logged() -> Iterator[None]:
+    """Numerical RuntimeWarnings (numpy's overflow, divide, invalid) become debug logs.
+
+    They are diagnostics for developers, shown with ``-vv``; a successful run prints
+    only its results. (The test suite runs the commands with RuntimeWarnings as errors,
+    so their sources are fixed, not hidden.)
+    """
+    log = logging.getLogger("navtool.numerics")
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, RuntimeWarning):
+                log.debug("%s:%s: %s: %s", filename, lineno, category.__name__, message)
+            else:
+                shown(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        yield
 
 
 class _Group(click.Group):
     """A group that turns navtool's errors and signals into clean one-line failures."""
 
     def invoke(self, ctx: click.Context):
-        import signal
-
-        previous = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        with raise_on_signals(), _numeric_warnings_logged():
             try:
-                previous[sig] = signal.signal(sig, _raise_interrupted)
-            except ValueError:  # not the main thread (e.g. a test runner's worker)
-                pass
-        try:
-            return super().invoke(ctx)
-        except NavtoolError as exc:
-            raise click.ClickException(str(exc)) from None
-        except Interrupted as exc:
-            name = signal.Signals(exc.signal_number).name
-            note = f"; {exc.note}" if exc.note else ""
-            click.echo(f"navtool: interrupted ({name}){note}", err=True)
-            ctx.exit(exc.exit_code)
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+                return super().invoke(ctx)
+            except NavtoolError as exc:
+                raise click.ClickException(plain_text(exc)) from None
+            except Interrupted as exc:
+                click.echo(f"navtool: {plain_text(exc.message())}", err=True)
+                raise click.exceptions.Exit(exc.exit_code) from None
 
 
 class _LazyGroup(_Group):

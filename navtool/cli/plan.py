@@ -12,10 +12,25 @@ from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.common import (
+    console,
+    err_console,
+    plain_text,
+    print_json,
+    progress_bar,
+    quiet,
+    safe_text,
+)
 from navtool.cli.options import json_option, plot_option, tables_option
+from navtool.io import limits as _limits
 
 __all__ = ["plan"]
+
+
+def _not_nan(value: float) -> float:
+    if value != value:  # NaN passes click's range check
+        raise click.BadParameter("expected a number >= 1, got nan")
+    return value
 
 
 def _probability(ctx, param, value):
@@ -49,14 +64,40 @@ def _probability(ctx, param, value):
 @click.option("--certificate", "cert_path", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="With --require: certificate.json to write (default: the "
                                  "plan's name with .certificate.json).")
+@click.option("--max-obstacles", type=click.IntRange(min=0), show_default=True,
+              default=_limits.MAX_OBSTACLES, help="Budget: explicit obstacles in the mission.")
+@click.option("--max-map-cells", type=click.IntRange(min=1), show_default=True,
+              default=_limits.MAX_MAP_CELLS, help="Budget: cells (rows × columns) of the map.")
+@click.option("--max-extent-ratio", type=click.FloatRange(min=1.0), show_default=True,
+              default=_limits.MAX_EXTENT_RATIO, callback=lambda c, p, v: _not_nan(v),
+              help="Budget: workspace extent over clearance (OMPL's motion-check work).")
+@click.option("--max-memory", type=click.IntRange(min=1), show_default=True,
+              default=_limits.MAX_MEMORY_BYTES,
+              help="Budget: bytes of memory planning may need (estimated up front).")
 def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
          tables_dir: Path | None, require: float | None, confidence: float, paths: int,
-         seed: int, rounds: int, workers: int | None, cert_path: Path | None) -> None:
-    """Plan MISSION (a navtool.mission/1 TOML file)."""
-    import navtool
+         seed: int, rounds: int, workers: int | None, cert_path: Path | None,
+         max_obstacles: int, max_map_cells: int, max_extent_ratio: float,
+         max_memory: int) -> None:
+    """Plan MISSION (a navtool.mission/1 TOML file).
 
-    m = navtool.load_mission(mission)
+    Budgets (docs/hostile-input.md) are checked when the mission is read; beyond one
+    the mission is refused with one line naming the limit and its flag.
+    """
+    import navtool
+    from navtool.io.outputs import check_output
+
     out = output or Path(mission.stem + ".plan.json")
+    check_output(out, option="-o", inputs=[mission])
+    if plot is not None:
+        check_output(plot, option="--plot", inputs=[mission], others=[out], image=True)
+    if require is not None:
+        cert_out = cert_path or out.with_name(out.name.removesuffix(".json")
+                                              .removesuffix(".plan") + ".certificate.json")
+        check_output(cert_out, option="--certificate", inputs=[mission], others=[out, plot])
+    limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
+                            max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
+    m = navtool.load_mission(mission, limits=limits)
     show = not quiet() and not as_json
     if require is None:
         if show:
@@ -70,7 +111,7 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
 
         def say(msg: str) -> None:
             if not quiet():
-                con.print(msg, markup=False, highlight=False)
+                con.print(safe_text(msg), highlight=False)
 
         with progress_bar("sampling paths", paths, enabled=show) as update:
             result = navtool.plan(m, tables=tables_dir, require=require,
@@ -95,7 +136,7 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     if require is not None:
         req = result.requirement
         if req["decision"] != "PASS":
-            click.echo(f"navtool: {req['infeasible']}", err=True)
+            click.echo(f"navtool: {plain_text(req['infeasible'])}", err=True)
             sys.exit(3 if req["decision"] == "FAIL" else 4)
 
 
@@ -108,7 +149,7 @@ def _print_verdict(result, cert_out: Path) -> None:
             f"{len(req['rounds'])} round(s); success ≥ {m['lower_bound']:.4f} at "
             f"confidence {req['confidence']:g} overall ({m['paths']} paths in the last "
             f"round)")
-    err_console().print(f"wrote {cert_out}", markup=False, highlight=False)
+    err_console().print(f"wrote {safe_text(cert_out)}", highlight=False)
 
 
 def _print_legs(result, out: Path, plot: Path | None) -> None:
@@ -122,7 +163,8 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
     p = result.data
     c = console()
     narrow = is_narrow(c)
-    t = new_table(c, f"{p['mission']['name'] or p['mission']['file']}: {len(p['legs'])} legs")
+    t = new_table(c, f"{safe_text(p['mission']['name'] or p['mission']['file'])}: "
+                     f"{len(p['legs'])} legs")
     kappa = any("kappa_ratio" in leg["table"] for leg in p["legs"])
     cols = ["leg"] + ([] if narrow else ["from"]) + [
         "to", "r" if narrow else "goal r",
@@ -149,7 +191,7 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
         cost = leg.get("expected_cost")
         row = [str(leg["index"])] + ([] if narrow else [pt(leg["start"]["center"])]) + [
             pt(leg["goal"]["center"]), f"{leg['goal']['radius']:.3g}", shape,
-            leg["table"]["id"]]
+            safe_text(leg["table"]["id"])]
         if kappa:
             ratio = leg["table"].get("kappa_ratio")
             row.append("" if ratio is None else f"{ratio:.2f}")
@@ -157,4 +199,4 @@ def _print_legs(result, out: Path, plot: Path | None) -> None:
         t.add_row(*row)
     c.print(t)
     c.print(f"OMPL {result.ompl_seconds:.2f} s, domain fitting {result.fitting_seconds:.2f} s; "
-            f"wrote {out}" + (f" and {plot}" if plot else ""))
+            f"wrote {safe_text(out)}" + (f" and {safe_text(plot)}" if plot else ""))

@@ -29,7 +29,6 @@ __all__ = [
 ]
 
 CERTIFICATE_FORMAT = "navtool.certificate/2"
-_MAX_BYTES = 64 * 1024 * 1024
 
 
 def _versions() -> dict:
@@ -99,27 +98,98 @@ def checkpoint_path(output: str | Path) -> Path:
     return out.with_name(stem + ".checkpoint.json")
 
 
+def _proportion(data, fail, where: str) -> None:
+    """``{estimate, lower, upper, successes, trials}``: 0 ≤ lower ≤ estimate ≤ upper ≤ 1."""
+    if not isinstance(data, dict):
+        raise fail(where, "expected an object")
+    for key in ("successes", "trials"):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise fail(f"{where}.{key}", "expected an integer >= 0")
+    if data["successes"] > data["trials"]:
+        raise fail(f"{where}.successes", "expected at most the number of trials")
+    for key in ("estimate", "lower", "upper"):
+        v = data.get(key)
+        if v is None and (key == "estimate" and data["trials"] == 0):
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= v <= 1.0:
+            raise fail(f"{where}.{key}", "expected a probability from 0 to 1")
+    if data.get("estimate") is not None and not \
+            data["lower"] <= data["estimate"] <= data["upper"]:
+        raise fail(where, "expected lower <= estimate <= upper")
+
+
+def _probability(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float) \
+        and 0.0 <= value <= 1.0
+
+
 def read_certificate(path: str | Path) -> dict:
-    """Read a certificate (or checkpoint) and check its format."""
+    """Read a certificate (or checkpoint) and validate what a reader relies on.
+
+    Read with a size cap, strict JSON (no NaN, bounded integers and nesting); then the
+    format and status; ``plan`` (file; sha256 and mission_sha256 as 64 lowercase hex
+    digits; legs); ``start``; ``seed``, ``paths``, ``step``, ``control_rate``,
+    ``confidence``; the mission's end-to-end proportion and bounds; one entry per leg,
+    numbered 1 … N, with its ``success_from_arrivals`` proportion. The sampling
+    ``state`` is checked by :func:`read_resume_state`. Every failure is one line
+    naming the file and the field.
+    """
+    import re
+
+    from navtool.io.reading import parse_json, quoted, read_capped
+
     path = Path(path)
-    if not path.exists():
-        raise FormatError("certificate not found", file=str(path))
-    if not path.is_file():
-        raise FormatError("not a regular file", file=str(path))
-    if path.stat().st_size > _MAX_BYTES:
-        raise FormatError(f"larger than {_MAX_BYTES >> 20} MiB: not a certificate",
-                          file=str(path))
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        raise FormatError(f"not valid JSON ({str(exc)[:80]})", file=str(path)) from None
+    data = parse_json(read_capped(path, "certificate"), path, "certificate")
+
+    def fail(field: str, message: str) -> FormatError:
+        return FormatError(message, file=str(path), field=field)
+
     if not isinstance(data, dict) or data.get("format") != CERTIFICATE_FORMAT:
         got = data.get("format") if isinstance(data, dict) else None
-        raise FormatError(f"expected {CERTIFICATE_FORMAT!r}, got {str(got)[:40]!r}",
-                          file=str(path), field="format")
+        raise fail("format", f"expected {CERTIFICATE_FORMAT!r}, got {quoted(got, 40)}")
     if data.get("status") not in ("complete", "interrupted"):
-        raise FormatError("expected 'complete' or 'interrupted'", file=str(path),
-                          field="status")
+        raise fail("status", "expected 'complete' or 'interrupted'")
+    plan = data.get("plan")
+    if not isinstance(plan, dict):
+        raise fail("plan", "expected an object")
+    if not isinstance(plan.get("file"), str) or len(plan["file"]) > 4096:
+        raise fail("plan.file", "expected a path")
+    for key in ("sha256", "mission_sha256"):
+        if not isinstance(plan.get(key), str) or not re.fullmatch(r"[0-9a-f]{64}", plan[key]):
+            raise fail(f"plan.{key}", "expected a sha256: 64 lowercase hex digits")
+    start = data.get("start")
+    if not isinstance(start, list) or not 1 <= len(start) <= 3 or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in start):
+        raise fail("start", "expected 1 to 3 numbers")
+    for key, low in (("seed", 0), ("paths", 0)):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise fail(key, f"expected an integer >= {low}")
+    for key in ("step", "control_rate"):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise fail(key, "expected a number > 0")
+    conf = data.get("confidence")
+    if isinstance(conf, bool) or not isinstance(conf, int | float) or not 0 < conf < 1:
+        raise fail("confidence", "expected a probability strictly between 0 and 1")
+    mission = data.get("mission")
+    if not isinstance(mission, dict):
+        raise fail("mission", "expected an object")
+    _proportion(mission.get("success"), fail, "mission.success")
+    for key in ("lower_bound", "upper_bound"):
+        if not _probability(mission.get(key)):
+            raise fail(f"mission.{key}", "expected a probability from 0 to 1")
+    legs = data.get("legs")
+    if not isinstance(legs, list) or not legs:
+        raise fail("legs", "expected a list of at least one leg")
+    if plan.get("legs") != len(legs):
+        raise fail("plan.legs", f"expected {len(legs)} (the legs listed)")
+    for i, leg in enumerate(legs):
+        if not isinstance(leg, dict) or leg.get("index") != i + 1:
+            raise fail(f"legs[{i}].index", f"expected {i + 1} (legs in order 1 … N)")
+        _proportion(leg.get("success_from_arrivals"), fail,
+                    f"legs[{i}].success_from_arrivals")
     return data
 
 

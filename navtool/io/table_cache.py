@@ -27,14 +27,15 @@ import numpy as np
 
 from navtool.core.tables import CanonicalLeg, Table
 from navtool.errors import TableError
-from navtool.io.table_file import load_table, save_table
+from navtool.io.table_file import load_table, save_table, table_sha256
 
 __all__ = ["cache_dir", "spec_key", "solved_table", "solve_spec"]
 
 log = logging.getLogger(__name__)
 
-#: Bump when a solver change makes old cached tables wrong.
-CACHE_VERSION = 1
+#: Bump when a solver change makes old cached tables wrong (2: table format
+#: navtool.table/2, whose content hash covers the metadata).
+CACHE_VERSION = 2
 
 
 def cache_dir() -> Path:
@@ -102,7 +103,8 @@ def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
     leg, cells, heading_cells, wall_push
         The spec (:func:`spec_key`).
     expected_sha256
-        If given (from a plan), the table's array hash must equal it.
+        If given (from a plan), the table's content hash
+        (:func:`navtool.io.table_file.table_sha256`: metadata and arrays) must equal it.
 
     Returns
     -------
@@ -138,9 +140,9 @@ def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
             log.info("solved and cached table %s", key[:16])
         except OSError as exc:  # the cache is an optimisation only
             log.warning("could not write the table cache %s (%s)", path, exc.strerror)
-    if expected_sha256 is not None and table.content_sha256() != expected_sha256:
+    if expected_sha256 is not None and table_sha256(table) != expected_sha256:
         raise TableError(f"the table solved for this plan has sha256 "
-                         f"{table.content_sha256()[:12]}…, the plan expects "
+                         f"{table_sha256(table)[:12]}…, the plan expects "
                          f"{expected_sha256[:12]}… (made by another solver version? "
                          f"re-plan)", file=str(path))
     return table, hit

@@ -35,6 +35,7 @@ from navtool.core.control import (
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
+from navtool.io.table_file import table_sha256
 
 __all__ = ["PlanResult", "Fitted", "plan_mission", "route_and_fit", "assemble_plan", "law_spec",
            "leg_laws", "start_margin"]
@@ -232,7 +233,7 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
         law_json = {"margin": law["margin"], "scale": law["scale"], "table": None}
         if law["table"] is not None:
             law_json["table"] = {**law["spec"], "id": law["table"].id,
-                                 "sha256": law["table"].content_sha256()}
+                                 "sha256": table_sha256(law["table"])}
         legs.append({
             "index": len(legs) + 1,
             "start": {"center": list(map(float, fl.start_center)),
