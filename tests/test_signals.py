@@ -124,7 +124,9 @@ def test_plan_interrupted_inside_the_write(tmp_path, sig, code, where):
     before = folder_digest(tmp_path)
     res = _run_wrapped(sig, where, "plan", "m.toml", "-o", "m.plan.json", cwd=tmp_path)
     assert res.returncode == code, res.stderr
-    assert res.stderr.strip().splitlines() == [f"navtool: interrupted ({sig})"], res.stderr
+    # progress goes to stderr as "[ t s] stage" lines when it is not a terminal
+    lines = [ln for ln in res.stderr.strip().splitlines() if not ln.startswith("[")]
+    assert lines == [f"navtool: interrupted ({sig})"], res.stderr
     assert "Aborted" not in res.stderr + res.stdout
     assert folder_digest(tmp_path) == before  # no .tmp, the old plan intact
 

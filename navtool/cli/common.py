@@ -9,7 +9,8 @@ from contextlib import contextmanager
 
 import click
 
-__all__ = ["console", "err_console", "print_json", "progress_bar", "quiet", "NARROW",
+__all__ = [
+    "stages","console", "err_console", "print_json", "progress_bar", "quiet", "NARROW",
            "is_narrow", "new_table", "plain_text", "safe_text"]
 
 #: Terminal width below which tables use their narrow layout (80-column terminals).
@@ -93,6 +94,33 @@ def quiet() -> bool:
 def print_json(data) -> None:
     """Print JSON to stdout."""
     sys.stdout.write(json.dumps(data, indent=1, allow_nan=False) + "\n")
+
+
+@contextmanager
+def stages(title: str, enabled: bool = True):
+    """Stage messages on stderr; yields ``say(message)``.
+
+    On a terminal a rich spinner shows the current stage; otherwise (a pipe, a log
+    file, CI) every stage is one line ``[   1.2 s] message`` as it starts, so a run
+    stopped by a timeout still says where it was.
+    """
+    import time
+
+    if not enabled:
+        yield lambda _msg: None
+        return
+    con = err_console()
+    t0 = time.perf_counter()
+    if con.is_terminal:
+        with con.status(f"{title} …") as status:
+            yield lambda msg: status.update(safe_text(msg) + " …")
+        return
+
+    def say(msg: str) -> None:
+        con.print(f"[{time.perf_counter() - t0:7.1f} s] {plain_text(msg)}", markup=False,
+                  highlight=False, soft_wrap=True)
+
+    yield say
 
 
 @contextmanager

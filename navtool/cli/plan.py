@@ -20,6 +20,7 @@ from navtool.cli.common import (
     progress_bar,
     quiet,
     safe_text,
+    stages,
 )
 from navtool.cli.options import json_option, plot_option, tables_option
 from navtool.io import limits as _limits
@@ -97,16 +98,15 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
         check_output(cert_out, option="--certificate", inputs=[mission], others=[out, plot])
     limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
                             max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
-    m = navtool.load_mission(mission, limits=limits)
     show = not quiet() and not as_json
     if require is None:
-        if show:
-            with err_console().status("planning …") as status:
-                result = navtool.plan(m, tables=tables_dir,
-                                      progress=lambda msg: status.update(msg + " …"))
-        else:
-            result = navtool.plan(m, tables=tables_dir)
+        with stages("planning", enabled=show) as say:
+            say(f"reading {mission}")
+            m = navtool.load_mission(mission, limits=limits)
+            result = navtool.plan(m, tables=tables_dir, progress=say)
+            say(f"writing {out}")
     else:
+        m = navtool.load_mission(mission, limits=limits)
         con = err_console()
 
         def say(msg: str) -> None:

@@ -414,7 +414,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              min_leg_length: float | None = None, max_leg_cost: float | None = None,
              start_margin: float = 0.0, min_goal_radius: float | None = None,
              scan_points: int = 24,
-             refine_steps: int = 8, max_legs: int = 1000
+             refine_steps: int = 8, max_legs: int = 1000,
+             progress: Callable[[str], None] | None = None, fast: bool = True
              ) -> tuple[list[FittedLeg], np.ndarray]:
     """Cut a collision-free path into legs and fit the maximal domain of each.
 
@@ -458,6 +459,12 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         Candidate arc lengths per leg and bisection steps refining the chosen one.
     max_legs
         Safety bound on the number of legs.
+    progress
+        Called with a short message after every fitted leg.
+    fast
+        Search with the free space's fast certified scale bound (then refine the chosen
+        placements exactly); False: the exact dual bound throughout (slower; the
+        benchmarks compare the two).
 
     Returns
     -------
@@ -548,7 +555,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
                                 "for the shapes")
         found = None
-        for exact_pass in (False, True):
+        for exact_pass in ((False, True) if fast else (True,)):
             precise[0] = exact_pass
             for limits in margins:
                 margin[:] = limits
@@ -585,6 +592,9 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
             objective_kind=score[2],
         ))
         waypoints.append(np.asarray(q1, dtype=float))
+        if progress is not None:
+            progress(f"fitted leg {len(legs)} ({min(s1, poly.length):.3g} of "
+                     f"{poly.length:.3g} along the path)")
         if final:
             break
         q0, r0, s0 = np.asarray(q1, dtype=float), legs[-1].goal_radius, s1

@@ -151,7 +151,7 @@ class Fitted:
 
 
 def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = None,
-                  start_margin_value: float | None = None) -> Fitted:
+                  start_margin_value: float | None = None, fast: bool = True) -> Fitted:
     """Route with OMPL and fit every leg's maximal domain (docs/domains.md)."""
     from navtool.core.domains import fit_legs
 
@@ -182,7 +182,7 @@ def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = 
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
         start_radius=mission.start_radius, goal_radius=mission.goal_radius,
         shapes=shapes, cost=cost, max_leg_cost=mission.planner.max_leg_cost,
-        start_margin=margin,
+        start_margin=margin, progress=progress, fast=fast,
     )
     t2 = time.perf_counter()
     return Fitted(path, fitted_legs, waypoints, shapes, t1 - t0, t2 - t1)
