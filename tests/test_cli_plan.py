@@ -8,6 +8,7 @@ exit with code 2 (click's usage errors).
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -66,7 +67,9 @@ def run(*args):
 def assert_clean_failure(result, out: Path, *needles: str) -> str:
     """Exit 1, one line on stderr naming what is wrong, no traceback, no output file."""
     assert result.exit_code == 1, (result.exit_code, result.output, result.exception)
-    text = result.stderr.strip()
+    # "[ t s] stage" progress lines (stderr is not a terminal here) are not errors
+    text = "\n".join(ln for ln in result.stderr.strip().splitlines()
+                     if not re.match(r"^\[ *[0-9.]+ s\] ", ln))
     assert "Traceback" not in result.output and "Traceback" not in text
     assert text.startswith("Error: "), text
     assert len(text.splitlines()) == 1, text

@@ -15,6 +15,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -66,7 +67,8 @@ def one_line(result, code: int, *needles: str) -> str:
         assert isinstance(result.exception, SystemExit), result.exception
     text = result.stderr.strip()
     assert "Traceback" not in result.output + text
-    lines = text.splitlines()
+    # "[ t s] stage" progress lines (stderr is not a terminal here) are not errors
+    lines = [ln for ln in text.splitlines() if not re.match(r"^\[ *[0-9.]+ s\] ", ln)]
     if code == 2:  # click's usage error: "Usage: …", "Try …", "", "Error: …"
         lines = [ln for ln in lines if ln.startswith("Error:")]
     assert len(lines) == 1, text

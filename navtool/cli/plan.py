@@ -99,14 +99,12 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     limits = _limits.Limits(max_obstacles=max_obstacles, max_map_cells=max_map_cells,
                             max_extent_ratio=max_extent_ratio, max_memory_bytes=max_memory)
     show = not quiet() and not as_json
+    m = navtool.load_mission(mission, limits=limits)
     if require is None:
         with stages("planning", enabled=show) as say:
-            say(f"reading {mission}")
-            m = navtool.load_mission(mission, limits=limits)
             result = navtool.plan(m, tables=tables_dir, progress=say)
             say(f"writing {out}")
     else:
-        m = navtool.load_mission(mission, limits=limits)
         con = err_console()
 
         def say(msg: str) -> None:

@@ -120,7 +120,9 @@ class PlannerSpec:
     shortened until it holds; ``None``, the default: legs as long as a domain fits);
     ``start_margin`` is the least distance from the start set to the domain's wall
     (``None``: derived from the vehicle, see navtool.planning); ``time_limit`` caps each
-    OMPL run's wall clock (seconds) beside the iteration budget.
+    OMPL run's wall clock (seconds) beside the iteration budget; ``space`` is the
+    planning space, ``"dubins"`` (the car's default when its turn rate is bounded) or
+    ``"position"``.
     """
 
     name: str = "rrtstar"
@@ -129,6 +131,7 @@ class PlannerSpec:
     max_leg_cost: float | None = None
     start_margin: float | None = None
     time_limit: float = 10.0
+    space: str | None = None
 
 
 @dataclass(frozen=True)
@@ -429,7 +432,8 @@ _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
               "map_origin", "map_cell_size", "geojson", "geojson_origin", "geojson_role"}
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
-_PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin", "time_limit"}
+_PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin", "time_limit",
+            "space"}
 _LAW = {"margin", "input_cap"}
 
 
@@ -614,7 +618,8 @@ def load_mission(path: str | Path, limits: Limits | None = None, *,
                            ck.nonnegative(pl["start_margin"], "planner.start_margin")
                            if "start_margin" in pl else None,
                            ck.positive(pl["time_limit"], "planner.time_limit")
-                           if "time_limit" in pl else spec.time_limit)
+                           if "time_limit" in pl else spec.time_limit,
+                           _planner_space(ck, pl.get("space"), model))
 
     # -- law --------------------------------------------------------------------------
     law = LawChoice()
@@ -663,6 +668,18 @@ def _check_memory(m: Mission, limits: Limits) -> None:
                 edges += int(shapely.get_num_coordinates(geom))
     limits.check_memory(memory_estimate(round_obstacles=round_obstacles, edges=edges,
                                         map_cells=cells), file=str(m.source))
+
+
+def _planner_space(ck: _Checker, value, model: str) -> str | None:
+    """``planner.space``: "dubins" (the car only) or "position"; None: the default."""
+    if value is None:
+        return None
+    if value not in ("dubins", "position"):
+        raise ck.fail("planner.space", f"expected 'dubins' or 'position', got "
+                      f"{str(value)[:40]!r}")
+    if value == "dubins" and model != "dubins":
+        raise ck.fail("planner.space", "'dubins' needs the dubins vehicle model")
+    return value
 
 
 def _check_reachable(ck: _Checker, m: Mission) -> None:

@@ -29,8 +29,14 @@ How OMPL is driven (facts in docs/mission-format.md, "Planners"):
   itself: start and goal joined by exact free segments to their k_PRM* nearest roadmap
   vertices, shortest path by Dijkstra (scipy).
 
-Not done: planning in a Dubins state space. ``turning_radius`` is recorded on the
-result, but paths are polylines in position space.
+The car (``space_kind="dubins"``): OMPL's symmetric ``DubinsStateSpace`` with the
+turning radius v/ω_max, forward only, from the start *with its heading*; the goal is a
+``GoalStates`` of the goal position with 16 headings (the goal set holds every heading).
+Motions along Dubins curves are checked at arc-length spacing h against the free space
+at clearance c + h (so the curve is free at c, as for segments); the solution is
+simplified, then sampled every h_s (≤ h) into a polyline of positions with their
+headings (:attr:`PlannedPath.headings`), every chord of which is checked with
+``space.segment_free`` like any path.
 """
 
 from __future__ import annotations
@@ -95,6 +101,10 @@ class PlannedPath:
         The turning radius passed in (recorded only; see the module docstring).
     timed_out
         The time limit stopped a run before its iteration budget (not repeatable).
+    headings
+        Dubins paths: the heading at every waypoint ``(K,)``; else None.
+    space_kind
+        ``"position"`` or ``"dubins"``.
     """
 
     waypoints: np.ndarray
@@ -104,6 +114,8 @@ class PlannedPath:
     length: float
     turning_radius: float | None = None
     timed_out: bool = False
+    headings: np.ndarray | None = None
+    space_kind: str = "position"
 
 
 def available_planners() -> list[str]:
@@ -195,7 +207,8 @@ def _fmt(p: np.ndarray) -> str:
 def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
               goal_tolerance: float, turning_radius: float | None = None,
               max_segment: float | None = None, time_limit: float = math.inf,
-              fallback: str | None = "rrtconnect") -> PlannedPath:
+              fallback: str | None = "rrtconnect", space_kind: str = "position",
+              start_heading: float = 0.0) -> PlannedPath:
     """Plan a collision-free polyline from ``start`` to ``goal`` with OMPL.
 
     Parameters
@@ -227,6 +240,10 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
         A planner tried (same budget, same seed) when ``planner`` finds no path, e.g.
         RRT* in a maze; RRTConnect finds a first path fast and the simplifier shortens
         it. ``None``: no fallback.
+    space_kind
+        ``"position"`` (R^d) or ``"dubins"`` (2-D, needs ``turning_radius``; module notes).
+    start_heading
+        Dubins: the heading at the start (radians).
 
     Returns
     -------
@@ -254,6 +271,14 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
     for what, p in (("start", start), ("goal", goal)):
         if not bool(space.is_free(p[None])[0]):
             raise ValueError(f"{what} {_fmt(p)} is not free")
+    if space_kind not in ("position", "dubins"):
+        raise ValueError("space_kind must be 'position' or 'dubins'")
+    if space_kind == "dubins":
+        if d != 2 or not (turning_radius and turning_radius > 0):
+            raise ValueError("a Dubins path needs a 2-D space and a turning radius > 0")
+        return _plan_dubins(space, start, goal, name, int(iterations), int(seed),
+                            float(turning_radius), float(start_heading), time_limit,
+                            fallback)
     t0 = time.perf_counter()
     if np.array_equal(start, goal):
         waypoints = np.vstack([start, goal])
@@ -386,6 +411,91 @@ def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
         ss.setStateValidityChecker(ob.AllValidStateValidityChecker(si))
     return (waypoints, min(budget.count, iterations), check_space is not None,
             budget.timed_out)
+
+
+def _plan_dubins(space, start, goal, name, iterations, seed, radius, heading, time_limit,
+                 fallback) -> PlannedPath:
+    """A Dubins path (module notes), sampled into positions and headings."""
+    t0 = time.perf_counter()
+    lo, hi = (np.asarray(v, dtype=float).ravel() for v in space.bounding_box())
+    extent = float(np.max(hi - lo))
+    c = float(getattr(space, "clearance", 0.0) or 0.0)
+    h = min(c / 2, extent / 400, radius / 4) if c > 0 else min(extent / 400, radius / 4)
+    check = space.with_clearance(c + h) if hasattr(space, "with_clearance") else space
+    if not bool(np.all(check.is_free(np.vstack([start, goal])))):
+        check, h = space, min(extent / 400, radius / 4)  # no widening room: plain checks
+    names = [name] + ([fallback] if fallback and fallback != name else [])
+    last = None
+    for attempt in names:
+        if attempt == "prmstar":
+            continue  # its roadmap query is straight-segment only
+        out = _dubins_once(check, start, goal, attempt, iterations, seed, radius, heading,
+                           time_limit, h, extent)
+        if out is not None:
+            states, used, timed = out
+            break
+        last = attempt
+    else:
+        raise PlanningError(f"no Dubins path (turning radius {radius:.3g}) from "
+                            f"{_fmt(start)} to {_fmt(goal)} within {iterations} iterations "
+                            f"of {last}; try more iterations or another planner")
+    pts = states[:, :2]
+    pts[0], pts[-1] = start, goal
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        if not space.segment_free(a, b):
+            raise PlanningError(f"internal: chord {_fmt(a)}-{_fmt(b)} of the Dubins path "
+                                "is not free")
+    length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    return PlannedPath(waypoints=pts, planner=attempt, iterations_used=used,
+                       seconds=time.perf_counter() - t0, length=length,
+                       turning_radius=radius, timed_out=timed, headings=states[:, 2].copy(),
+                       space_kind="dubins")
+
+
+def _dubins_once(check, start, goal, name, iterations, seed, radius, heading, time_limit,
+                 h, extent):
+    ou.RNG.setSeed(seed)
+    lo, hi = (np.asarray(v, dtype=float).ravel() for v in check.bounding_box())
+    state_space = ob.DubinsStateSpace(radius, True)
+    bounds = ob.RealVectorBounds(2)
+    for k in range(2):
+        bounds.setLow(k, float(lo[k]))
+        bounds.setHigh(k, float(hi[k]))
+    state_space.setBounds(bounds)
+    ss = og.SimpleSetup(state_space)
+    fn = check.point_checker() if hasattr(check, "point_checker") else check.is_free_point
+    ss.setStateValidityChecker(lambda st: bool(fn(st.getX(), st.getY())))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(h / max(state_space.getMaximumExtent(), extent))
+    s0 = state_space.allocState()
+    s0.setXY(float(start[0]), float(start[1]))
+    s0.setYaw(float(heading))
+    ss.setStartState(s0)
+    goals = ob.GoalStates(si)
+    for k in range(16):
+        g = state_space.allocState()
+        g.setXY(float(goal[0]), float(goal[1]))
+        g.setYaw(2.0 * math.pi * k / 16)
+        goals.addState(g)
+    goals.setThreshold(1e-9 * extent)
+    ss.setGoal(goals)
+    budget = _Budget(iterations, time_limit)
+    try:
+        pl = _FACTORIES[name](si)
+        if name == "fmt":
+            pl.setNumSamples(max(50, iterations // _FMT_DIVISOR))
+        ss.setPlanner(pl)
+        ss.solve(ob.PlannerTerminationCondition(budget))
+        if not ss.haveExactSolutionPath():
+            return None
+        path = ss.getSolutionPath()
+        og.PathSimplifier(si).simplifyMax(path)
+        n = max(2, int(math.ceil(path.length() / h)) + 1)
+        path.interpolate(n)
+        states = np.array([[st.getX(), st.getY(), st.getYaw()] for st in path.getStates()])
+    finally:
+        ss.setStateValidityChecker(ob.AllValidStateValidityChecker(si))
+    return states, min(budget.count, iterations), budget.timed_out
 
 
 def _prmstar(ss, si, space, d: int, start: np.ndarray, goal: np.ndarray, budget: _Budget

@@ -166,7 +166,9 @@ def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = 
     turning = None
     if isinstance(model, DubinsCar) and math.isfinite(model.input_bound):
         turning = model.speed / model.input_bound
-    path = _route(mission, space, start[:d], goal[:d], turning)
+    kind = planning_space(mission)
+    path = _route(mission, space, start[:d], goal[:d], turning, kind,
+                  float(start[2]) if isinstance(model, DubinsCar) else 0.0)
     t1 = time.perf_counter()
     say("fitting domains")
     shapes = catalog.shapes(model.name, d)
@@ -263,7 +265,8 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
         "path": [list(map(float, p)) for p in np.asarray(path.waypoints)],
         "legs": legs,
         "planner": {"name": mission.planner.name, "iterations": mission.planner.iterations,
-                    "seed": mission.planner.seed, "path_length": float(path.length)},
+                    "seed": mission.planner.seed, "path_length": float(path.length),
+                    "space": getattr(path, "space_kind", "position")},
         "catalog": {"objective": "min expected cost -log g at the start waypoint",
                     "shapes_considered": len(shapes)},
     }
@@ -280,7 +283,17 @@ def plan_mission(mission, catalog, *, progress: Callable[[str], None] | None = N
                       tables_seconds)
 
 
-def _route(mission, space, start, goal, turning):
+def planning_space(mission) -> str:
+    """``planner.space``, else "dubins" for a car with a bounded turn rate, else "position"."""
+    if mission.planner.space is not None:
+        return mission.planner.space
+    model = mission.vehicle
+    if isinstance(model, DubinsCar) and math.isfinite(model.input_bound):
+        return "dubins"
+    return "position"
+
+
+def _route(mission, space, start, goal, turning, kind="position", heading=0.0):
     """The OMPL path, planned with extra clearance where the free space allows.
 
     The shortest path hugs obstacles at exactly the clearance, where no domain of useful
@@ -315,7 +328,8 @@ def _route(mission, space, start, goal, turning):
             path = plan_path(routed, start, goal, planner=mission.planner.name,
                              iterations=mission.planner.iterations, seed=mission.planner.seed,
                              goal_tolerance=0.0, turning_radius=turning,
-                             time_limit=mission.planner.time_limit / 4)
+                             time_limit=mission.planner.time_limit / 4, space_kind=kind,
+                             start_heading=heading)
             _log.info("routed with margin %.3g m (%g%% of the diagonal) on top of the "
                       "clearance", frac * diag, 100 * frac)
             return path
