@@ -41,8 +41,11 @@ Hence the default (:func:`default_margin`), for the single integrator
 .. math:: \delta = 2\,\sigma\sqrt{T} + 2\,\sigma^2/B_{\mathrm{eff}},
 
 capped by what the leg admits (:func:`max_margin`); δ = 0 with no cap is the paper's
-law. The car (heading noise only) takes no default margin here (0): its hold and bound
-act on the heading, see docs/car.md.
+law. The car's noise acts on its heading only; what it needs is room to turn: heading
+straight at the wall it must turn through a quarter circle of radius v/ω_max, so its
+default margin is one turning radius plus one hold period's travel, δ = v/ω_max + vT
+(docs/car.md: on car_corridor with κ-exact tables, 512 paths, end-to-end success 0.45,
+0.54, 0.68, 0.71, 0.84 for δ = 0, 1, 2, 3, 4 cm; v/ω_max = 4 cm there).
 
 The wall layer: at the grid nodes outside D_i^δ the law's table stores its control
 direction (extended from the inside, pointing inward) with magnitude
@@ -78,6 +81,8 @@ MAX_MARGIN_SHARE = 0.5
 MAX_GOAL_GAP_SHARE = 0.8
 #: Grid cells a law table may use (along the leg axis), coarse to fine.
 LAW_CELLS = (64, 96, 128, 192, 256)
+#: Cells of a car's law table along x (headings: half as many), as the shipped tables.
+CAR_LAW_CELLS = 128
 #: The law's field at grid nodes outside D^δ is this many times the magnitude that
 #: saturates the input (:func:`wall_push`).
 WALL_PUSH_FACTOR = 4.0
@@ -141,7 +146,7 @@ def effective_bound(model: SingleIntegrator | DubinsCar, control_rate: float,
 
 def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
                    input_cap: float | None = None) -> float:
-    r"""δ = 2σ√T + 2σ²/B_eff for the integrator (module notes); 0 for the car.
+    r"""δ = 2σ√T + 2σ²/B_eff for the integrator; v/ω_max + vT for the car (module notes).
 
     .. math:: \delta = 2\sigma\sqrt{1/f} + 2\sigma^2/\min(B, B_T)
 
@@ -151,7 +156,10 @@ def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
     if not (math.isfinite(control_rate) and control_rate > 0):
         raise ValueError("control_rate must be a finite number > 0")
     if isinstance(model, DubinsCar):
-        return 0.0
+        if not math.isfinite(model.input_bound):
+            return 0.0
+        # one turning radius to turn away from a wall it heads at, plus one hold's travel
+        return model.speed / model.input_bound + model.speed / control_rate
     cap = hold_bound(model, control_rate) if input_cap is None else float(input_cap)
     bound = min(float(model.input_bound), cap)
     hold = 2.0 * model.sigma * math.sqrt(1.0 / control_rate)
@@ -167,6 +175,8 @@ def law_cells(leg: CanonicalLeg, scale: float, sigma: float, bound: float) -> in
     :data:`LAW_CELLS` with h ≤ 8σ²/B_eff, at most 256 (1-D: 256; 3-D: at most 64);
     ``bound`` is B_eff (``inf``: the coarsest).
     """
+    if leg.model == "dubins":
+        return CAR_LAW_CELLS
     if leg.dim == 1:
         return 256
     target = 8.0 * sigma**2 / bound if math.isfinite(bound) else math.inf

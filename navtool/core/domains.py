@@ -375,12 +375,18 @@ def refine_placement(free: FreeSpace, group: ShapeGroup, pl: Placement, goal,
 
 
 def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
-           cost: CostFn | None) -> tuple[float, int, str]:
-    """(value to minimise, chosen shape index, kind)."""
+           cost: CostFn | None, heading: float | None = None) -> tuple[float, int, str]:
+    """(value to minimise, chosen shape index, kind).
+
+    With a ``heading`` (the car's, at the start waypoint) the cost is evaluated at the
+    canonical state (y, θ − angle) instead of a position.
+    """
     if cost is None:
         area = group.leg.domain().area() * placement.transform.scale ** group.leg.dim
         return -area, group.indices[0], "area"
     y = placement.transform.to_canonical(start[None])
+    if heading is not None:
+        y = np.column_stack([y, [(heading - placement.transform.angle) % (2 * math.pi)]])
     best = (math.inf, group.indices[0], "cost")
     for i in group.indices:
         v = float(np.asarray(cost(i, y)).ravel()[0])
@@ -390,13 +396,21 @@ def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
 
 
 class _Path:
-    """A polyline with arc-length parametrisation."""
+    """A polyline with arc-length parametrisation (and headings at its vertices)."""
 
-    def __init__(self, pts: np.ndarray):
+    def __init__(self, pts: np.ndarray, headings: np.ndarray | None = None):
         self.pts = pts
+        self.headings = headings
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         self.s = np.concatenate([[0.0], np.cumsum(seg)])
         self.length = float(self.s[-1])
+
+    def heading_at(self, s: float) -> float | None:
+        """The heading of the vertex nearest arc length s (None without headings)."""
+        if self.headings is None:
+            return None
+        k = int(np.argmin(np.abs(self.s - s)))
+        return float(self.headings[k])
 
     def at(self, s: float) -> np.ndarray:
         s = min(max(s, 0.0), self.length)
@@ -415,7 +429,8 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
              start_margin: float = 0.0, min_goal_radius: float | None = None,
              scan_points: int = 24,
              refine_steps: int = 8, max_legs: int = 1000,
-             progress: Callable[[str], None] | None = None, fast: bool = True
+             progress: Callable[[str], None] | None = None, fast: bool = True,
+             headings: np.ndarray | None = None
              ) -> tuple[list[FittedLeg], np.ndarray]:
     """Cut a collision-free path into legs and fit the maximal domain of each.
 
@@ -465,6 +480,9 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         Search with the free space's fast certified scale bound (then refine the chosen
         placements exactly); False: the exact dual bound throughout (slower; the
         benchmarks compare the two).
+    headings
+        The car's heading at every vertex of ``path`` (a Dubins route): the cost is then
+        evaluated at the heading the car arrives with, not facing along the leg.
 
     Returns
     -------
@@ -489,7 +507,12 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         pts = np.vstack([pts, q_goal])
     pts[0], pts[-1] = q_start, q_goal
     keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 0])
-    poly = _Path(pts[keep] if keep.sum() >= 2 else np.vstack([q_start, q_goal]))
+    heads = None
+    if headings is not None and len(headings) == len(np.asarray(path).reshape(-1, dim)) \
+            and len(pts) == len(headings) and keep.sum() >= 2:
+        heads = np.asarray(headings, dtype=float)[keep]
+    poly = _Path(pts[keep] if keep.sum() >= 2 else np.vstack([q_start, q_goal]), heads)
+    here = [0.0]  # arc length of the current leg's start waypoint
     for name, q in (("start", q_start), ("goal", q_goal)):
         if not bool(free.is_free(q[None])[0]):
             raise GeometryError(f"the {name} {tuple(np.round(q, 4))} is not in free space")
@@ -525,7 +548,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
                                 goal_radius_floor=floor):
                 if any_only and margin[1] is None:
                     return ((0.0, grp.indices[0], "any"), pl)
-                score = _score(pl, grp, q0, cost)
+                score = _score(pl, grp, q0, cost, poly.heading_at(here[0]))
                 if margin[1] is not None and not score[0] <= margin[1]:
                     continue
                 if any_only:  # the first acceptable placement proves feasibility
@@ -578,7 +601,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         refined = refine_placement(free, grp, pl, q1, _scale_cap(pl, grp, q0, r0, rcap))
         if refined is not pl:
             pl = refined
-            score = _score(pl, grp, q0, cost)
+            score = _score(pl, grp, q0, cost, poly.heading_at(here[0]))
         legs.append(FittedLeg(
             index=len(legs) + 1,
             start_center=tuple(float(v) for v in q0),
@@ -598,6 +621,7 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         if final:
             break
         q0, r0, s0 = np.asarray(q1, dtype=float), legs[-1].goal_radius, s1
+        here[0] = s1
     return legs, np.array(waypoints)
 
 

@@ -62,7 +62,8 @@ def law_spec(mission) -> LawSpec:
     if choice.margin is not None:
         return LawSpec(float(choice.margin), cap, "mission file [law] margin")
     if isinstance(model, DubinsCar):
-        return LawSpec(0.0, cap, "car: no margin (docs/car.md)")
+        return LawSpec(default_margin(model, rate), cap,
+                       "car: v / omega_max + v T (one turning radius and one hold)")
     return LawSpec(default_margin(model, rate, cap), cap,
                    "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)")
 
@@ -128,14 +129,19 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
     def cost(k: int, points: np.ndarray) -> np.ndarray:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         table = tables[k]
-        if table.leg.model == "dubins":
-            # the car leaves its start facing along the leg (canonical +x): θ = 0
+        if table.leg.model == "dubins" and pts.shape[1] == 2:
+            # no route heading given: the car leaves its start facing along the leg
             pts = np.column_stack([pts[:, :2], np.zeros(len(pts))])
         g, _ = table.evaluate(pts)
         with np.errstate(divide="ignore"):
             return -np.log(np.clip(g, 1e-300, 1.0))
 
     return cost
+
+
+#: Extra domain rotations tried for the car (radians): a domain turned toward the
+#: heading the car arrives with can hold its turn.
+CAR_ANGLE_OFFSETS = (0.0, -0.35, 0.35, -0.7, 0.7)
 
 
 @dataclass
@@ -185,6 +191,8 @@ def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = 
         start_radius=mission.start_radius, goal_radius=mission.goal_radius,
         shapes=shapes, cost=cost, max_leg_cost=mission.planner.max_leg_cost,
         start_margin=margin, progress=progress, fast=fast,
+        headings=getattr(path, "headings", None),
+        angle_offsets=CAR_ANGLE_OFFSETS if isinstance(model, DubinsCar) else (0.0,),
     )
     t2 = time.perf_counter()
     return Fitted(path, fitted_legs, waypoints, shapes, t1 - t0, t2 - t1)
