@@ -95,3 +95,26 @@ def test_bad_requirement_is_a_usage_error(tmp_path):
     r = run("plan", REPO / "missions" / "particle_1d.toml", "--require", 0.9,
             "--rounds", 0)
     assert r.exit_code == 2
+
+
+def test_predictor_agrees_with_certify_leg_by_leg():
+    # the 1-D two-leg mission of tests/test_certification.py: leg 2's arrivals are all
+    # at 0.3, the route point the predictor starts from, so both estimate one number;
+    # measured: |predicted − certified| ≤ 0.03 here, within the predictor's 99.9 %
+    # Clopper–Pearson interval (256 paths) at both seeds
+    from test_certification import BOUND, RATE, SIGMA, X0
+    from test_simulate import interval_table, placed_1d
+
+    from navtool.core.certification import certify
+    from navtool.core.stats import clopper_pearson
+    from navtool.planning.predict import predict_legs
+
+    table = interval_table(100)
+    legs = [placed_1d(table, SIGMA, BOUND), placed_1d(table, SIGMA, BOUND, offset=0.8)]
+    route = [[X0], [0.3], [0.8 + 0.4]]
+    cert = certify(legs, [X0], control_rate=RATE, paths=4096, seed=3, composable=False)
+    for seed in (1, 2):
+        pred = predict_legs(legs, [X0], route, RATE, seed=seed)
+        for p, leg in zip(pred, cert.legs, strict=True):
+            lo, up = clopper_pearson(p.successes, p.trials, 0.999)
+            assert lo <= leg.from_arrivals.estimate <= up

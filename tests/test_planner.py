@@ -241,3 +241,32 @@ def test_passage_between_c_and_c_plus_h():
         seg = shapely.LineString([a, b])
         assert min(seg.distance(w) for w in wall) >= 0.1 * (1 - 1e-12)
     assert p.length < 9.0
+
+
+def test_dubins_route_honours_the_start_heading_and_the_turning_radius():
+    import math
+
+    from navtool.io.mission import load_mission
+    from navtool.io.ompl_planner import plan_path
+
+    mission = load_mission(REPO / "missions" / "car_corridor.toml")
+    space = mission.free_space()
+    r = mission.vehicle.speed / mission.vehicle.input_bound
+    start, goal = mission.start, mission.goal
+    path = plan_path(space, start[:2], goal, planner="rrtstar", iterations=1500, seed=2,
+                     goal_tolerance=0.0, turning_radius=r, space_kind="dubins",
+                     start_heading=float(start[2]))
+    assert path.space_kind == "dubins" and path.headings is not None
+    pts, head = path.waypoints, path.headings
+    np.testing.assert_allclose(pts[0], start[:2], atol=1e-12)
+    np.testing.assert_allclose(pts[-1], goal, atol=1e-9)
+    assert math.isclose(head[0], start[2], abs_tol=1e-9)
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        assert space.segment_free(a, b)
+    # forward motion along the headings, curvature ≤ 1/r (chords of arcs: the heading
+    # turns by at most (chord/r)·(1 + a little) between samples)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    turn = np.abs(np.angle(np.exp(1j * np.diff(head))))
+    assert np.all(turn <= step / r * 1.05 + 1e-9)
+    along = np.cos(head[:-1]) * np.diff(pts[:, 0]) + np.sin(head[:-1]) * np.diff(pts[:, 1])
+    assert np.all(along >= -1e-9)

@@ -29,8 +29,11 @@ How OMPL is driven (facts in docs/mission-format.md, "Planners"):
   itself: start and goal joined by exact free segments to their k_PRM* nearest roadmap
   vertices, shortest path by Dijkstra (scipy).
 
-The car (``space_kind="dubins"``): OMPL's symmetric ``DubinsStateSpace`` with the
-turning radius v/ω_max, forward only, from the start *with its heading*; the goal is a
+The car (``space_kind="dubins"``): OMPL's ``DubinsStateSpace`` with the turning radius
+v/ω_max, *forward only* (the asymmetric space: its symmetric variant drives curves
+backwards, and RRT*, RRTConnect and the other bidirectional or rewiring planners
+assume symmetry, so the Dubins route is grown by RRT, whatever ``planner`` says), from
+the start *with its heading*; the goal is a
 ``GoalStates`` of the goal position with 16 headings (the goal set holds every heading).
 Motions along Dubins curves are checked at arc-length spacing h against the free space
 at clearance c + h (so the curve is free at c, as for segments); the solution is
@@ -424,11 +427,9 @@ def _plan_dubins(space, start, goal, name, iterations, seed, radius, heading, ti
     check = space.with_clearance(c + h) if hasattr(space, "with_clearance") else space
     if not bool(np.all(check.is_free(np.vstack([start, goal])))):
         check, h = space, min(extent / 400, radius / 4)  # no widening room: plain checks
-    names = [name] + ([fallback] if fallback and fallback != name else [])
+    names = ["rrt"]  # forward-only curves: an asymmetric space (module notes)
     last = None
     for attempt in names:
-        if attempt == "prmstar":
-            continue  # its roadmap query is straight-segment only
         out = _dubins_once(check, start, goal, attempt, iterations, seed, radius, heading,
                            time_limit, h, extent)
         if out is not None:
@@ -446,7 +447,7 @@ def _plan_dubins(space, start, goal, name, iterations, seed, radius, heading, ti
             raise PlanningError(f"internal: chord {_fmt(a)}-{_fmt(b)} of the Dubins path "
                                 "is not free")
     length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-    return PlannedPath(waypoints=pts, planner=attempt, iterations_used=used,
+    return PlannedPath(waypoints=pts, planner="rrt (dubins)", iterations_used=used,
                        seconds=time.perf_counter() - t0, length=length,
                        turning_radius=radius, timed_out=timed, headings=states[:, 2].copy(),
                        space_kind="dubins")
@@ -456,7 +457,7 @@ def _dubins_once(check, start, goal, name, iterations, seed, radius, heading, ti
                  h, extent):
     ou.RNG.setSeed(seed)
     lo, hi = (np.asarray(v, dtype=float).ravel() for v in check.bounding_box())
-    state_space = ob.DubinsStateSpace(radius, True)
+    state_space = ob.DubinsStateSpace(radius, False)
     bounds = ob.RealVectorBounds(2)
     for k in range(2):
         bounds.setLow(k, float(lo[k]))
@@ -481,9 +482,9 @@ def _dubins_once(check, start, goal, name, iterations, seed, radius, heading, ti
     ss.setGoal(goals)
     budget = _Budget(iterations, time_limit)
     try:
-        pl = _FACTORIES[name](si)
-        if name == "fmt":
-            pl.setNumSamples(max(50, iterations // _FMT_DIVISOR))
+        pl = og.RRT(si) if name == "rrt" else _FACTORIES[name](si)
+        if name == "rrt":
+            pl.setGoalBias(0.1)
         ss.setPlanner(pl)
         ss.solve(ob.PlannerTerminationCondition(budget))
         if not ss.haveExactSolutionPath():

@@ -274,7 +274,8 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
         "legs": legs,
         "planner": {"name": mission.planner.name, "iterations": mission.planner.iterations,
                     "seed": mission.planner.seed, "path_length": float(path.length),
-                    "space": getattr(path, "space_kind", "position")},
+                    "space": getattr(path, "space_kind", "position"),
+                    "used": getattr(path, "planner", mission.planner.name)},
         "catalog": {"objective": "min expected cost -log g at the start waypoint",
                     "shapes_considered": len(shapes)},
     }

@@ -3,7 +3,9 @@ r"""``plan --require P``: plan, certify, repair the weakest legs, repeat until P
 The loop (docs/law.md, "Plans designed for success"):
 
 1. route and fit the legs once (:func:`~navtool.planning.pipeline.route_and_fit`), with
-   start sets inside the law's margin-shrunk domains;
+   start sets inside the law's margin-shrunk domains; predict every leg's success with a
+   small seeded Monte Carlo (:mod:`navtool.planning.predict`) and raise the margin of
+   every leg predicted to lose paths before anything is certified;
 2. round r = 1 … K: assemble the plan with the current per-leg margins and certify it
    (the end-to-end stream, sequential, stopping at the first block that decides);
    PASS → done;
@@ -77,6 +79,7 @@ class RequireResult:
     ompl_seconds: float = 0.0
     fitting_seconds: float = 0.0
     free_geometry: object | None = None
+    predicted: list = field(default_factory=list)
 
     @property
     def best_lower_bound(self) -> float:
@@ -90,6 +93,7 @@ class RequireResult:
                 "overall_confidence": confidence,
                 "rule": "Bonferroni over the rounds: each round certified at 1 - alpha/K "
                         "on fresh streams (seed + round - 1)",
+                "predicted": [p.to_json() for p in self.predicted],
                 "infeasible": self.infeasible}
 
 
@@ -165,9 +169,12 @@ def plan_for_requirement(mission, catalog, required: float, confidence: float = 
     -------
     RequireResult
     """
+    import numpy as np
+
     from navtool.core.certification import certify
     from navtool.io.plan_file import place_legs
     from navtool.planning.pipeline import assemble_plan, route_and_fit
+    from navtool.planning.predict import predict_legs
 
     if not 0.0 < required < 1.0:
         raise ValueError("required must be strictly between 0 and 1")
@@ -186,6 +193,33 @@ def plan_for_requirement(mission, catalog, required: float, confidence: float = 
     margins: list[float] | None = None
     exhausted = False
     hold_step = 0.0 if isinstance(model, DubinsCar) else model.sigma * math.sqrt(1.0 / rate)
+
+    def raised_margins(cur, lost_by_leg):
+        new, raised = list(cur), []
+        for i, lost in enumerate(lost_by_leg):
+            if lost == 0:
+                continue
+            shape = fitted.shapes[fitted.fitted_legs[i].shape_index]
+            top = max_margin(shape, fitted.fitted_legs[i].transform.scale)
+            grown = min(top, max(2.0 * cur[i], cur[i] + hold_step))
+            if grown > cur[i] * (1 + 1e-9) + 1e-12:
+                new[i] = grown
+                raised.append(i + 1)
+        return new, raised
+
+    # predict, and raise the margins of the legs predicted to lose paths
+    say("predicting every leg's success")
+    plan0, _ = assemble_plan(mission, catalog, fitted)
+    _, _, legs0 = place_legs(plan0, tables_dir)
+    route = fitted.path
+    result.predicted = predict_legs(legs0, plan0["start"], np.asarray(route.waypoints),
+                                    rate, seed=seed,
+                                    route_headings=getattr(route, "headings", None))
+    cur0 = [float(leg["law"]["margin"]) for leg in plan0["legs"]]
+    new0, raised0 = raised_margins(cur0, [p.trials - p.successes for p in result.predicted])
+    if raised0:
+        margins = new0
+        say(f"predicted losses on legs {', '.join(map(str, raised0))}: margins raised")
     for r in range(1, rounds + 1):
         t0 = time.perf_counter()
         plan, _ = assemble_plan(mission, catalog, fitted, margins=margins)
@@ -200,18 +234,7 @@ def plan_for_requirement(mission, catalog, required: float, confidence: float = 
                        progress=sample_progress)
         raised: list[int] = []
         if cert.decision != "PASS":
-            new = list(cur)
-            for i, leg_report in enumerate(cert.legs):
-                lost, _ = _loss(leg_report)
-                if lost == 0:
-                    continue
-                shape = catalog.entry(plan["legs"][i]["table"]["id"]).leg
-                top = max_margin(shape, fitted.fitted_legs[i].transform.scale)
-                grown = min(top, max(2.0 * cur[i], cur[i] + hold_step))
-                if grown > cur[i] * (1 + 1e-9) + 1e-12:
-                    new[i] = grown
-                    raised.append(i + 1)
-            margins = new
+            margins, raised = raised_margins(cur, [_loss(leg)[0] for leg in cert.legs])
         result.rounds.append(RoundReport(
             r, len(legs), cur, cert.decision, cert.mission.lower, cert.mission.upper,
             cert.mission.estimate, cert.paths, seed + r - 1, raised,
