@@ -67,6 +67,8 @@ def run() -> dict:
 
 
 def summary(result: dict) -> list[tuple[str, object]]:
+    if "current" not in result:  # a result file of the previous benchmark layout
+        return []
     rows = [("two_disks legs", result["legs"])]
     for cur, only, old in zip(result["current"], result["current_verdict_only"],
                               result["previous"], strict=True):

@@ -118,7 +118,7 @@ def stages(title: str, enabled: bool = True):
 
     def say(msg: str) -> None:
         con.print(f"[{time.perf_counter() - t0:7.1f} s] {plain_text(msg)}", markup=False,
-                  highlight=False, soft_wrap=True)
+                  highlight=False)
 
     yield say
 

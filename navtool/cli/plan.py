@@ -103,7 +103,7 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
     if require is None:
         with stages("planning", enabled=show) as say:
             result = navtool.plan(m, tables=tables_dir, progress=say)
-            say(f"writing {out}")
+            say(f"writing {out.name}")
     else:
         con = err_console()
 
