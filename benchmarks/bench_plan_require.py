@@ -64,6 +64,16 @@ def _case(name: str, mission_file: Path, timed: bool) -> dict:
 
     catalog = Catalog.open()
     mission = load_mission(mission_file)
+
+    def plain_run() -> None:
+        plain = plan_mission(mission, catalog)
+        _, rate, legs = place_legs(plain.plan)
+        certify(legs, plain.plan["start"], control_rate=rate, paths=PATHS, seed=1,
+                confidence=CONFIDENCE, require=REQUIRED, composable=False, workers=2,
+                window=2)
+
+    if timed:  # warm-up: compiled kernels and cached law tables ready for both timings
+        plain_run()
     t0 = time.perf_counter()
     res = plan_for_requirement(mission, catalog, REQUIRED, CONFIDENCE, paths=PATHS, seed=1,
                                workers=2)
@@ -81,11 +91,7 @@ def _case(name: str, mission_file: Path, timed: bool) -> dict:
     row["predictor_mean_error"] = float(np.mean(errs)) if errs else None
     if timed:  # one plain plan and one certify at the same budget, same machine
         t1 = time.perf_counter()
-        plain = plan_mission(mission, catalog)
-        _, rate, legs = place_legs(plain.plan)
-        certify(legs, plain.plan["start"], control_rate=rate, paths=PATHS, seed=1,
-                confidence=CONFIDENCE, require=REQUIRED, composable=False, workers=2,
-                window=2)
+        plain_run()
         row["plan_plus_certify_seconds"] = time.perf_counter() - t1
         row["ratio"] = t_require / row["plan_plus_certify_seconds"]
     return row

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from plan_checks import assert_plan_ok
 
 from navtool.cli.main import cli
 from navtool.io.mission import load_mission
@@ -189,15 +190,32 @@ def planning_failures(tmp_path_factory):
     return out
 
 
-def test_no_path_within_the_budget(planning_failures):
+def test_no_path_within_the_budget_falls_back_to_the_grid_search(planning_failures):
     # An S-shaped maze: any path from (1, 1) to (9, 9) needs at least three segments
     # (over the first wall's top, under the second wall's bottom: a two-segment
     # polyline would have to rise above y = 8.1 and fall below y = 1.9 on one straight
-    # piece). One RRT-Connect iteration joins the two trees through one new vertex —
-    # two segments — so no seed can solve it: the failure is deterministic.
+    # piece). One RRT* or RRT-Connect iteration joins the two trees through one new
+    # vertex — two segments — so OMPL fails deterministically; the clearance raster
+    # proves a way through certified cells, and that route is planned instead.
     result, out = planning_failures["no-path"]
-    assert_clean_failure(result, out, "no path from (1, 1) to (9, 9)", "within 1 iterations",
-                         "rrtconnect", "try more iterations")
+    assert result.exit_code == 0, result.output
+    plan = json.loads(out.read_text())
+    assert plan["planner"]["used"] == "grid search (certified cells)"
+    assert_plan_ok(plan, load_mission(out.parent / "no-path_mission.toml"))
+
+
+def test_ompl_failure_is_a_clean_error(tmp_path):
+    """Without the grid fallback (plan_path itself), the OMPL failure is one clear line."""
+    from navtool.errors import PlanningError
+    from navtool.io.ompl_planner import plan_path
+
+    path = tmp_path / "maze.toml"
+    path.write_text(NO_PATH)
+    mission = load_mission(path)
+    with pytest.raises(PlanningError, match=r"no path from \(1, 1\) to \(9, 9\) within 1 "
+                       r"iterations of rrtstar.*try more iterations"):
+        plan_path(mission.free_space(), mission.start, mission.goal, planner="rrtstar",
+                  iterations=1, seed=1, goal_tolerance=0.0, fallback=None)
 
 
 def test_maze_is_solvable_with_a_real_budget(tmp_path):
@@ -222,7 +240,7 @@ def test_passage_too_narrow_for_any_domain(planning_failures):
                          "free width", "start set of radius 0.15")
 
 
-@pytest.mark.parametrize("case", ["no-path", "narrow"])
+@pytest.mark.parametrize("case", ["narrow"])
 def test_planning_failures_name_the_mission_file(planning_failures, case):
     """Like every other failure, a planning failure says which mission it is about."""
     result, out = planning_failures[case]

@@ -95,13 +95,13 @@ def refused(folder: Path, args, code: int, *needles: str) -> str:
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory) -> dict:
-    """A 6-leg 2-D plan of the CLI tests' mission (rrtconnect, small budget)."""
+    """A multi-leg 2-D plan of the CLI tests' mission (rrtconnect, small budget)."""
     tmp = tmp_path_factory.mktemp("planned")
     (tmp / "m.toml").write_text(mission_text())
     r = run("-q", "plan", tmp / "m.toml", "-o", tmp / "m.plan.json")
     assert r.exit_code == 0, r.output
     plan = json.loads((tmp / "m.plan.json").read_text())
-    assert len(plan["legs"]) >= 3
+    assert len(plan["legs"]) >= 2
     return plan
 
 
@@ -238,7 +238,7 @@ def _shift_g0(p):
 
 
 def _gap(p):
-    p["legs"][2]["start"]["center"][0] += 0.3
+    p["legs"][1]["start"]["center"][0] += 0.3
 
 
 def _pop(*keys):
@@ -270,7 +270,7 @@ PLAN_CASES = [
     (_legs_reversed, "legs[0].index: expected 1"),
     (_legs_renumbered, "lies outside leg 1's domain"),
     (_shift_g0, "legs[0].start.center: expected the plan's start"),
-    (_gap, "legs[2].start: expected leg 2's goal set"),
+    (_gap, "legs[1].start: expected leg 1's goal set"),
     (_set("z" * 64, "legs", 1, "table", "sha256"),
      "legs[1].table.sha256: expected a sha256: 64 lowercase hex digits"),
     (_set("A" * 64, "legs", 1, "table", "sha256"), "64 lowercase hex digits"),

@@ -52,10 +52,22 @@ MAX_CELLS_PER_AXIS = 4096
 _SQRT2 = math.sqrt(2.0)
 
 
+#: Cells along the longer axis at least (finer where the clearance asks for it).
+BASE_CELLS_PER_AXIS = 1024
+
+
 def default_cell_size(extent: float, clearance: float) -> float:
-    """H = clearance/3, kept between extent/MAX_CELLS_PER_AXIS and extent/256."""
-    h = clearance / 3.0 if clearance > 0 else extent / 1024.0
-    return float(min(max(h, extent / MAX_CELLS_PER_AXIS), extent / 256.0))
+    """H = min(clearance/3, extent/1024), at least extent/MAX_CELLS_PER_AXIS.
+
+    The raster's conservatism is about 2√2 h at a wall, so h must be small beside the
+    passages the domains have to fit through, not only beside the clearance: with
+    h = c/3 a 16 cm passage of a TurtleBot map (c = 0.1 m) lost 9 cm to it and the
+    fitting fell back to the exact bound for minutes. A million cells take a few
+    megabytes and a fraction of a second to build.
+    """
+    h = min(clearance / 3.0, extent / BASE_CELLS_PER_AXIS) if clearance > 0 \
+        else extent / BASE_CELLS_PER_AXIS
+    return float(max(h, extent / MAX_CELLS_PER_AXIS))
 
 
 @numba.njit(cache=True)
@@ -103,6 +115,55 @@ def _mark_disks(occ, x0, y0, h, cx_, cy_, rr):
                 px = x0 + (i + 0.5) * h - cx_[s]
                 if px * px + py * py <= r * r:
                     occ[j, i] = True
+
+
+@numba.njit(cache=True)
+def _bfs_path(ok, si, sj, gi, gj):
+    """Cells of a shortest 4-connected path through ``ok`` cells, goal to start order.
+
+    Breadth-first search from (si, sj); returns an ``(n, 2)`` array of (i, j), empty
+    when the goal cell is not reached.
+    """
+    ny, nx = ok.shape
+    parent = np.full(ny * nx, -1, dtype=np.int64)
+    queue = np.empty(ny * nx, dtype=np.int64)
+    start = sj * nx + si
+    goal = gj * nx + gi
+    parent[start] = start
+    queue[0] = start
+    head, tail = 0, 1
+    di = (1, -1, 0, 0)
+    dj = (0, 0, 1, -1)
+    while head < tail:
+        cur = queue[head]
+        head += 1
+        if cur == goal:
+            break
+        ci = cur % nx
+        cj = cur // nx
+        for k in range(4):
+            ni = ci + di[k]
+            nj = cj + dj[k]
+            if 0 <= ni < nx and 0 <= nj < ny and ok[nj, ni]:
+                nxt = nj * nx + ni
+                if parent[nxt] < 0:
+                    parent[nxt] = cur
+                    queue[tail] = nxt
+                    tail += 1
+    if parent[goal] < 0:
+        return np.empty((0, 2), dtype=np.int64)
+    n = 1
+    cur = goal
+    while cur != start:
+        cur = parent[cur]
+        n += 1
+    out = np.empty((n, 2), dtype=np.int64)
+    cur = goal
+    for k in range(n):
+        out[k, 0] = cur % nx
+        out[k, 1] = cur // nx
+        cur = parent[cur]
+    return out
 
 
 @numba.njit(cache=True)
@@ -212,6 +273,9 @@ class ClearanceRaster:
         # distance of every cell centre to the nearest occupied centre
         self.distance = ndimage.distance_transform_edt(~occ) * h
         self._rims: dict[float, tuple] = {}
+        self._near_memo = None
+        self._reach_labels: dict[float, np.ndarray] = {}
+        self._sure_labels: dict[float, np.ndarray] = {}
 
     # -- cells ------------------------------------------------------------------
     def cell_of(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -267,6 +331,73 @@ class ClearanceRaster:
         """Single-point :meth:`points_certified` (plain floats; for callbacks)."""
         return self.point_status(x, y, clearance) == 1
 
+    def may_connect(self, p, q, clearance: float) -> bool:
+        """False only if no path free at ``clearance`` joins the points p and q.
+
+        Every point y of a cell with centre x has dist(y, O) ≤ D(x) + √2 h (the nearest
+        occupied centre is a band cell, within h/√2 of an obstacle). A path free at c
+        therefore only visits cells with D + √2 h ≥ c, consecutive cells sharing an edge
+        or a corner: if p's and q's cells are not 8-connected through such cells there
+        is no path. Only informative when c > √2 h (otherwise True).
+        """
+        from scipy import ndimage
+
+        if not clearance > _SQRT2 * self.h:
+            return True
+        key = round(float(clearance), 12)
+        labels = self._reach_labels.get(key)
+        if labels is None:
+            maybe = self.distance + _SQRT2 * self.h >= clearance
+            labels, _ = ndimage.label(maybe, structure=np.ones((3, 3), dtype=bool))
+            self._reach_labels[key] = labels
+        i, j = self.cell_of(np.array([np.ravel(p)[:2], np.ravel(q)[:2]], dtype=float))
+        inside = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+        if not bool(np.all(inside)):
+            return False
+        a, b = int(labels[j[0], i[0]]), int(labels[j[1], i[1]])
+        return a != 0 and a == b
+
+    def surely_connected(self, p, q, clearance: float) -> bool:
+        """True only if a path free at ``clearance`` joins p and q (the raster proves it).
+
+        p's and q's cells certified and 4-connected through certified cells: the polyline
+        through their centres stays inside certified cells (two 4-adjacent cells hold the
+        segment between their centres), and a certified cell is free at the clearance.
+        """
+        from scipy import ndimage
+
+        key = round(float(clearance), 12)
+        labels = self._sure_labels.get(key)
+        if labels is None:
+            labels, _ = ndimage.label(self.certified(clearance))
+            self._sure_labels[key] = labels
+        i, j = self.cell_of(np.array([np.ravel(p)[:2], np.ravel(q)[:2]], dtype=float))
+        inside = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+        if not bool(np.all(inside)):
+            return False
+        a, b = int(labels[j[0], i[0]]), int(labels[j[1], i[1]])
+        return a != 0 and a == b
+
+    def certified_path(self, p, q, clearance: float) -> np.ndarray | None:
+        """A polyline from p to q free at ``clearance``, through certified cells, or None.
+
+        The shortest 4-connected chain of certified cells (breadth-first, compiled)
+        from p's cell to q's, as p, the cell centres, q: every segment lies in one cell
+        or two 4-adjacent certified cells, so it is free (:meth:`surely_connected`).
+        """
+        if not self.surely_connected(p, q, clearance):
+            return None
+        p = np.ravel(np.asarray(p, dtype=float))[:2]
+        q = np.ravel(np.asarray(q, dtype=float))[:2]
+        i, j = self.cell_of(np.array([p, q]))
+        cells = _bfs_path(self.certified(clearance), int(i[0]), int(j[0]), int(i[1]),
+                          int(j[1]))
+        if len(cells) == 0:  # pragma: no cover - surely_connected found the component
+            return None
+        centres = np.column_stack([self.x0 + (cells[::-1, 0] + 0.5) * self.h,
+                                   self.y0 + (cells[::-1, 1] + 0.5) * self.h])
+        return np.vstack([p, centres, q])
+
     # -- the scale bound ----------------------------------------------------------
     def _rim(self, clearance: float):
         key = round(float(clearance), 12)
@@ -292,7 +423,8 @@ class ClearanceRaster:
         stops (returning the bound so far) once the bound is below ``floor``.
         """
         z = np.asarray(z, dtype=float).ravel()
-        if not bool(self.points_certified(z[None], clearance)[0]):
+        near = self._near(z, clearance)
+        if near is None:
             return 0.0
         pts, tree = self._rim(clearance)
         r_in = float(body._inradius)
@@ -304,12 +436,35 @@ class ClearanceRaster:
         k = 64
         while True:
             k = min(k, len(pts))
-            dist, idx = tree.query(z, k=k)
-            dist = np.atleast_1d(dist)
-            idx = np.atleast_1d(idx)
-            gam = gauge_lower_bound(body, pts[idx] - z)
+            dist, w = near(k)
+            gam = gauge_lower_bound(body, w)
             best = min(best, float(gam.min()))
             if best - slack < floor or k == len(pts) or dist[-1] / rad >= best:
                 break
             k *= 4
         return max(0.0, best - slack)
+
+    def _near(self, z: np.ndarray, clearance: float):
+        """The k rim centres nearest z: ``near(k) -> (distances, rim − z)``.
+
+        None if z's cell is not certified. Memoised for the last z and clearance:
+        fitting asks about the same goal point for every shape and angle.
+        """
+        key = (float(z[0]), float(z[1]), round(float(clearance), 12))
+        memo = self._near_memo
+        if memo is not None and memo[0] == key:
+            return memo[1]
+        if not bool(self.points_certified(z[None], clearance)[0]):
+            fn = None
+        else:
+            pts, tree = self._rim(clearance)
+            got: dict[int, tuple] = {}
+
+            def fn(k: int):
+                if k not in got:
+                    dist, idx = tree.query(z, k=k)
+                    idx = np.atleast_1d(idx)
+                    got[k] = (np.atleast_1d(dist), pts[idx] - z)
+                return got[k]
+        self._near_memo = (key, fn)
+        return fn

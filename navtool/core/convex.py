@@ -143,6 +143,10 @@ class ConvexBody:
 
     def radius(self) -> float:
         """An upper bound on max_{y ∈ S} |y| (the box of D₀ shifted by g)."""
+        return self._radius
+
+    @cached_property
+    def _radius(self) -> float:
         a, _, g, _ = self._arrays
         return float(np.sqrt(np.sum((a + np.abs(g)) ** 2)))
 
@@ -266,13 +270,39 @@ def gauge_lower_bound(body: ConvexBody, w: np.ndarray) -> np.ndarray:
     return gauge_bounds(body, w)[0]
 
 
+@numba.njit(cache=True, inline="always")
+def _powp(t, p):
+    """t**p for t ≥ 0, by multiplication for the catalog's exponents 2, 4 and 8."""
+    if p == 2.0:
+        return t * t
+    if p == 4.0:
+        t2 = t * t
+        return t2 * t2
+    if p == 8.0:
+        t2 = t * t
+        t4 = t2 * t2
+        return t4 * t4
+    return t**p
+
+
+@numba.njit(cache=True, inline="always")
+def _powp1(t, p):
+    """t**(p − 1) for t ≥ 0 (see :func:`_powp`)."""
+    if p == 2.0:
+        return t
+    if p == 4.0:
+        return t * t * t
+    if p == 8.0:
+        t2 = t * t
+        return t2 * t2 * t2 * t
+    return t ** (p - 1.0)
+
+
 @numba.njit(cache=True)
 def _level2(y0, y1, a0, a1, g0, g1, p):
     t0 = abs((y0 + g0) / a0)
     t1 = abs((y1 + g1) / a1)
-    if p == 2.0:
-        return t0 * t0 + t1 * t1
-    return t0**p + t1**p
+    return _powp(t0, p) + _powp(t1, p)
 
 
 @numba.njit(cache=True)
@@ -309,10 +339,10 @@ def _gauge_2d(w, r00, r01, r10, r11, a0, a1, g0, g1, p, radius, lower, upper):
                 y1 = gs1 + sig * v1
                 ay0 = abs(y0)
                 ay1 = abs(y1)
-                phi = ay0**p + ay1**p - 1.0
+                phi = _powp(ay0, p) + _powp(ay1, p) - 1.0
                 s0 = 1.0 if y0 > 0 else (-1.0 if y0 < 0 else 0.0)
                 s1 = 1.0 if y1 > 0 else (-1.0 if y1 < 0 else 0.0)
-                dphi = p * (ay0 ** (p - 1.0) * s0 * v0 + ay1 ** (p - 1.0) * s1 * v1)
+                dphi = p * (_powp1(ay0, p) * s0 * v0 + _powp1(ay1, p) * s1 * v1)
                 if not dphi > 0.0:
                     break
                 step = phi / dphi

@@ -350,6 +350,66 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
     return out
 
 
+def lowest_rung(free: FreeSpace, group: ShapeGroup, start, start_radius: float, goal,
+                goal_radius_cap: float, rungs: Sequence[tuple[float, float]],
+                angle_offsets: Sequence[float] = (0.0,), fast: bool = True,
+                below: int | None = None) -> int | None:
+    """The first rung (start margin, goal floor) at which the shape fits the leg at all.
+
+    The rungs of :func:`fit_legs` are relaxed one after the other (each asks no more
+    than the one before), so one scale bound per trial angle answers all of them:
+    rung k is feasible iff ℓ_min,k < cap and the (fast or exact) bound on ℓ_free is at
+    least ℓ_min,k, where ℓ_min,k = max(ℓ_min of B(q_{i−1}, r_{i−1} + m_k), f_k/ε) as in
+    :func:`place_leg`. Only rungs before ``below`` are considered. Returns the index,
+    or None.
+    """
+    leg = group.leg
+    q0 = np.asarray(start, dtype=float).ravel()
+    q1 = np.asarray(goal, dtype=float).ravel()
+    d = q1 - q0
+    dist = float(np.linalg.norm(d))
+    eps = leg.goal_radius
+    cap = min((dist - start_radius) / eps / _STRICT, goal_radius_cap / eps)
+    n = len(rungs) if below is None else min(below, len(rungs))
+    if not cap > 0 or dist == 0 or n <= 0:
+        return None
+    g0 = np.asarray(leg.goal_center, dtype=float)
+    margins = sorted({float(m) for m, _ in rungs[:n]})
+    unit = ball_vertices(leg.dim)
+    verts = np.concatenate([q0 + (start_radius + m) * unit - q1 for m in margins])
+    offsets = (0.0,) if leg.dim == 1 else tuple(angle_offsets)
+    best = None
+    for off in offsets:
+        rot = _rotation(d, off)
+        body = ConvexBody.make(leg.semi_axes, leg.exponent, rot, g0)
+        gam = _gauge(body, verts).reshape(len(margins), -1).max(axis=1) * _STRICT
+        by_margin = dict(zip(margins, gam.tolist(), strict=True))
+        top = n if best is None else best
+        need = [(k, max(by_margin[float(rungs[k][0])], rungs[k][1] / eps))
+                for k in range(top)]
+        need = [(k, lm) for k, lm in need if lm < cap]
+        if not need:
+            continue
+        lo = min(lm for _, lm in need)
+        if fast:
+            quick = free.fast_scale_limit(q1, body, cap=cap, floor=lo)
+        else:
+            quick = None
+        if quick is not None:
+            ell = quick * _SHRINK
+        else:
+            hi = max(lm for _, lm in need)
+            ell = free.scale_limit(q1, body, cap=hi, floor=lo * _SHRINK)
+            need = [(k, lm * _SHRINK) for k, lm in need]
+        for k, lm in need:
+            if ell >= lm:
+                best = k
+                break
+        if best == 0:
+            return 0
+    return best
+
+
 def refine_placement(free: FreeSpace, group: ShapeGroup, pl: Placement, goal,
                      cap: float) -> Placement:
     """A chosen placement enlarged to the exact dual bound (never smaller), then checked.
@@ -465,8 +525,9 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     start_margin
         m ≥ 0: every start on ∂G_{i−1} must be at least m inside D_i (B(q_{i−1},
         r_{i−1} + m) ⊂ D_i). Where no placement meets (m, max_leg_cost, floor), the
-        triple is relaxed to (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0)
-        for that leg.
+        goal floor and cost cap are relaxed first, the margin last: (m, c + 1, f/2),
+        (m, c + 2, f/4), (m, none, 0), (m/2, none, 0), (m/4, none, 0), (0, none, 0)
+        for that leg (the first rung that fits; :func:`lowest_rung`).
     min_goal_radius
         f, the least radius of an intermediate goal set (default
         ``DEFAULT_GOAL_FLOOR_FACTOR · r_N``; at most half its cap).
@@ -557,6 +618,25 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
                     best = (score, pl, rcap)
         return best
 
+    def level_at(q0, r0, q1, rcap, final, below=None):
+        # the lowest rung of ``margins`` at which some shape fits (None: none before
+        # ``below``); the same goal caps as best_placement
+        if rcap is None:
+            room = 0.5 * (float(np.linalg.norm(q_goal - q1)) - goal_radius) / _STRICT
+            rcap = min(r_max, room)
+            if not rcap > 0:
+                return None
+        rungs = [(m, 0.0 if final else min(f, 0.5 * rcap)) for m, _c, f in margins]
+        best = below
+        for grp in groups:
+            k = lowest_rung(free, grp, q0, r0, q1, rcap, rungs, angle_offsets,
+                            fast=not precise[0], below=best)
+            if k is not None:
+                best = k
+                if k == 0:
+                    break
+        return None if best == below else best
+
     # D(ℓ) ⊂ B(q_i, ℓ·radius(S)) must hold q_{i−1}: |q_i − q_{i−1}| < ℓ_cap·radius(S)
     reach = max(r_max / g.leg.goal_radius * ConvexBody.make(
         g.leg.semi_axes, g.leg.exponent, np.eye(dim), g.leg.goal_center).radius()
@@ -565,14 +645,17 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     legs: list[FittedLeg] = []
     waypoints = [q_start]
     q0, r0, s0 = q_start, float(start_radius), 0.0
-    # Where a passage leaves no room, the start margin, the cost cap and the goal floor
-    # are relaxed: (m, c, f), (m/2, c + 1, f/2), (m/4, c + 2, f/4), then (0, none, 0).
+    # Where a passage leaves no room, the goal floor and the cost cap are relaxed first,
+    # the start margin (what keeps the law's start inside its own domain) last:
+    # (m, c, f), (m, c + 1, f/2), (m, c + 2, f/4), (m, none, 0), then (m/2, none, 0),
+    # (m/4, none, 0), (0, none, 0).
     c = max_leg_cost
     f = DEFAULT_GOAL_FLOOR_FACTOR * goal_radius if min_goal_radius is None \
         else float(min_goal_radius)
-    margins = [(start_margin / 2**k, None if c is None else c + k, f / 2**k)
-               for k in range(3)]
+    margins = [(start_margin, None if c is None else c + k, f / 2**k) for k in range(3)]
+    margins += [(start_margin / 2**k, None, 0.0) for k in range(3)]
     margins.append((0.0, None, 0.0))
+    margins = list(dict.fromkeys(margins))  # without a margin or a floor: fewer rungs
     while True:
         if len(legs) >= max_legs:
             raise GeometryError(f"more than {max_legs} legs needed; the path is too long "
@@ -580,6 +663,13 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
         found = None
         for exact_pass in ((False, True) if fast else (True,)):
             precise[0] = exact_pass
+            if max_leg_cost is None:  # one scan answers every rung (lowest_rung)
+                found = _search_rungs(free, poly, q0, r0, s0, q_goal, goal_radius, reach,
+                                      level_at, best_placement, margins, margin,
+                                      scan_points, refine_steps, min_leg_length)
+                if found is not None:
+                    break
+                continue
             for limits in margins:
                 margin[:] = limits
                 if free.segment_free(q0, q_goal):
@@ -625,12 +715,9 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     return legs, np.array(waypoints)
 
 
-def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
-                   refine_steps, min_leg_length):
-    """The farthest feasible intermediate waypoint along the path (see module doc)."""
+def _candidates(poly, s0, r0, scan_points, min_leg_length) -> np.ndarray:
+    """Arc lengths to try for the next waypoint, far to near (module notes)."""
     remaining = poly.length - s0
-    if remaining <= 0:
-        return None
     min_len = 1.05 * r0 if min_leg_length is None else float(min_leg_length)
     grid = s0 + remaining * np.arange(1, scan_points + 1) / (scan_points + 1)
     ladder = []
@@ -638,7 +725,68 @@ def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
     while step > min_len:
         step *= 0.5
         ladder.append(s0 + max(step, min_len))
-    cands = np.unique(np.concatenate([grid, ladder]))[::-1]
+    return np.unique(np.concatenate([grid, ladder]))[::-1]
+
+
+def _search_rungs(free, poly, q0, r0, s0, q_goal, goal_radius, reach, level_at,
+                  best_placement, margins, margin, scan_points, refine_steps,
+                  min_leg_length):
+    """The next leg at the first rung that admits one: the goal, else the farthest waypoint.
+
+    The same choice as trying the rungs one by one (the goal first at each rung, then
+    the farthest feasible waypoint), in one scan of the candidates: each candidate's
+    lowest feasible rung comes from one scale bound per shape and angle
+    (:func:`lowest_rung`), and only rungs better than the best found so far are asked.
+    """
+    goal_level = level_at(q0, r0, q_goal, goal_radius, True) \
+        if free.segment_free(q0, q_goal) else None
+    hit = None
+    if goal_level != 0 and poly.length - s0 > 0:
+
+        def level(s, below):
+            q = poly.at(s)
+            dq = float(np.linalg.norm(q - q0))
+            if dq <= r0 or dq >= reach or not free.segment_free(q0, q):
+                return None
+            return level_at(q0, r0, q, None, False, below)
+
+        best_k, best_s, bracket, farther = None, None, None, poly.length
+        for s in _candidates(poly, s0, r0, scan_points, min_leg_length):
+            k = level(float(s), goal_level if best_k is None else best_k)
+            if k is not None:
+                best_k, best_s, bracket = k, float(s), farther
+                if k == 0:
+                    break
+            farther = float(s)
+        if best_k is not None:
+            lo, hi = best_s, bracket
+            for _ in range(refine_steps):
+                mid = 0.5 * (lo + hi)
+                if level(mid, best_k + 1) is not None:
+                    lo = mid
+                else:
+                    hi = mid
+            hit = (lo, best_k)
+    if hit is not None:
+        margin[:] = margins[hit[1]]
+        q = poly.at(hit[0])
+        full = best_placement(q0, r0, q, None, False)
+        if full is not None:
+            return hit[0], q, full, False
+    if goal_level is not None:
+        margin[:] = margins[goal_level]
+        b = best_placement(q0, r0, q_goal, goal_radius, True)
+        if b is not None:
+            return poly.length, q_goal, b, True
+    return None
+
+
+def _next_waypoint(free, poly, q0, r0, s0, reach, best_placement, scan_points,
+                   refine_steps, min_leg_length):
+    """The farthest feasible intermediate waypoint along the path (see module doc)."""
+    if poly.length - s0 <= 0:
+        return None
+    cands = _candidates(poly, s0, r0, scan_points, min_leg_length)
 
     def feasible(s):
         q = poly.at(s)

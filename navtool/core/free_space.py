@@ -127,6 +127,22 @@ class FreeSpace:
                 start += 256
         return max(ell * _ROUNDING_GUARD, 0.0)
 
+    def has_clearance_raster(self) -> bool:
+        """Whether a certified clearance raster answers this space's checks (planar only)."""
+        return False
+
+    def may_connect(self, p, q) -> bool:
+        """False only if no path at this clearance joins p and q (True: not disproved)."""
+        return True
+
+    def surely_connected(self, p, q) -> bool:
+        """True only if a path at this clearance surely joins p and q (False: not proved)."""
+        return False
+
+    def certified_route(self, p, q):
+        """A free polyline from p to q proved by a raster, or None (planar spaces only)."""
+        return None
+
     def fast_scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
                          floor: float = 0.0) -> float | None:
         """A fast rigorous lower bound on :meth:`scale_limit`, or None where there is none.
@@ -404,6 +420,39 @@ class FreeSpace2D(FreeSpace):
                 (self._ball_c, self._ball_r), seed,
                 clearance=self.clearance)
         return self._clearance
+
+    def has_clearance_raster(self) -> bool:
+        """Whether :meth:`clearance_raster` has been built (then checks use it)."""
+        return self._clearance is not None
+
+    def may_connect(self, p, q) -> bool:
+        """False only if no path at this clearance joins p and q (the raster proves it).
+
+        :meth:`navtool.core.clearance.ClearanceRaster.may_connect`; True without a raster.
+        """
+        if self._clearance is None:
+            return True
+        return self._clearance.may_connect(p, q, self.clearance)
+
+    def surely_connected(self, p, q) -> bool:
+        """True only if a path at this clearance joins p and q (the raster proves it).
+
+        :meth:`navtool.core.clearance.ClearanceRaster.surely_connected`; False without a
+        raster.
+        """
+        if self._clearance is None:
+            return False
+        return self._clearance.surely_connected(p, q, self.clearance)
+
+    def certified_route(self, p, q):
+        """A free polyline from p to q through the raster's certified cells, or None.
+
+        :meth:`navtool.core.clearance.ClearanceRaster.certified_path` (a grid search
+        seed where a sampling planner finds nothing).
+        """
+        if self._clearance is None:
+            return None
+        return self._clearance.certified_path(p, q, self.clearance)
 
     def fast_scale_limit(self, z, body: ConvexBody, cap: float = math.inf,
                          floor: float = 0.0) -> float | None:

@@ -122,7 +122,8 @@ class PlannerSpec:
     (``None``: derived from the vehicle, see navtool.planning); ``time_limit`` caps each
     OMPL run's wall clock (seconds) beside the iteration budget; ``space`` is the
     planning space, ``"dubins"`` (the car's default when its turn rate is bounded) or
-    ``"position"``.
+    ``"position"``; ``center`` pushes a planar position route toward the middle of the
+    free space before legs are cut (navtool.core.path_centering; default on).
     """
 
     name: str = "rrtstar"
@@ -132,6 +133,7 @@ class PlannerSpec:
     start_margin: float | None = None
     time_limit: float = 10.0
     space: str | None = None
+    center: bool = True
 
 
 @dataclass(frozen=True)
@@ -433,7 +435,7 @@ _WORKSPACE = {"bounds", "clearance", "obstacles", "map", "unknown_is_occupied",
 _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin", "time_limit",
-            "space"}
+            "space", "center"}
 _LAW = {"margin", "input_cap"}
 
 
@@ -619,7 +621,8 @@ def load_mission(path: str | Path, limits: Limits | None = None, *,
                            if "start_margin" in pl else None,
                            ck.positive(pl["time_limit"], "planner.time_limit")
                            if "time_limit" in pl else spec.time_limit,
-                           _planner_space(ck, pl.get("space"), model))
+                           _planner_space(ck, pl.get("space"), model),
+                           ck.boolean(pl.get("center", spec.center), "planner.center"))
 
     # -- law --------------------------------------------------------------------------
     law = LawChoice()

@@ -180,23 +180,26 @@ def _motion_space(space, start: np.ndarray, goal: np.ndarray, extent: float):
     segment is then within h/2 of a sample, and distance to obstacles and walls is
     1-Lipschitz, so samples free at clearance c + h prove the whole segment free at c
     (exact, with a loss of passages narrower than 2(c + h)). h = min(c/2, extent/400)
-    (extent/400 when c = 0). Returns ``(None, h)`` (use the exact, slower segment test)
-    for a 1-D space, an unknown space type, or when start or goal is not free at c + h.
+    (extent/400 when c = 0). Returns ``(None, h)`` (use the exact segment test) for a
+    planar space (its clearance raster, built here from the start's component, makes
+    the exact test compiled and fastest), a 1-D space, an unknown space type, or when
+    start or goal is not free at c + h.
     """
     from navtool.core.free_space import FreeSpace2D, FreeSpace3D
 
     c = float(getattr(space, "clearance", 0.0) or 0.0)
     h = min(c / 2, extent / 400) if c > 0 else extent / 400
-    cache = _WIDER.setdefault(space, {}) if isinstance(space, FreeSpace2D | FreeSpace3D) \
-        else None
+    if isinstance(space, FreeSpace2D):
+        # the raster's compiled segment test answers a motion in one call, exactly
+        # (undecided segments go to the exact pieces): no widening, no retry
+        space.clearance_raster(start)
+        return None, h
+    cache = _WIDER.setdefault(space, {}) if isinstance(space, FreeSpace3D) else None
     if cache is None:
         return None, h
     wider = cache.get(h)
     if wider is None:
-        if isinstance(space, FreeSpace2D):
-            wider = space.with_clearance(c + h)
-        else:
-            wider = FreeSpace3D(space.lo, space.hi, space.spheres, space.boxes, c + h)
+        wider = FreeSpace3D(space.lo, space.hi, space.spheres, space.boxes, c + h)
         cache[h] = wider
     if not bool(np.all(wider.is_free(np.vstack([start, goal])))):
         return None, h

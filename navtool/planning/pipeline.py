@@ -307,10 +307,16 @@ def _route(mission, space, start, goal, turning, kind="position", heading=0.0):
 
     The shortest path hugs obstacles at exactly the clearance, where no domain of useful
     size fits. So the path is first planned in the free space of the obstacles inflated
-    by a routing margin m on top of the clearance — m = 4%, 2%, 1% of the workspace
-    diagonal, then 0 — and the first margin that gives a path is used (its start and
-    goal must be free there too). The path is always free in the true free space; the
-    domains are fitted against the true free space.
+    by a routing margin m on top of the clearance c — m = 4%, 2%, 1% of the workspace
+    diagonal, 2c, c, c/2, then 0, largest first — and the first margin that gives a path
+    is used (its start and goal must be free there too, and a margin is tried only
+    where the clearance raster proves a way through, so OMPL never spends its budget
+    on an impassable margin; without any margin, a raster that proves start and goal
+    apart ends the search with a "no route" line). The route at the larger margin
+    avoids narrow gaps where a wider way exists. Then (``planner.center``, planar
+    position routes) the path is pushed toward the middle of the free space
+    (:mod:`navtool.core.path_centering`). The path is always free in the true free
+    space; the domains are fitted against the true free space.
     """
     from dataclasses import replace
 
@@ -322,30 +328,79 @@ def _route(mission, space, start, goal, turning, kind="position", heading=0.0):
     if hasattr(space, "clearance_raster"):
         space.clearance_raster(start)  # certified cells answer most point and motion checks
     last_error = None
-    for frac in (0.04, 0.02, 0.01, 0.0):
-        if frac > 0:
-            extra = mission.clearance + frac * diag
+    c = float(mission.clearance)
+    extras = sorted({0.04 * diag, 0.02 * diag, 0.01 * diag, 2.0 * c, c, 0.5 * c, 0.0},
+                    reverse=True)
+    for extra_m in extras:
+        if extra_m > 0:
+            extra = mission.clearance + extra_m
             routed = space.with_clearance(extra) if hasattr(space, "with_clearance") \
                 else replace(mission, clearance=extra).free_space()
             if not (routed.is_free(start[None])[0] and routed.is_free(goal[None])[0]):
-                _log.info("routing margin %.3g m (%g%% of the diagonal): start or goal not "
-                          "free with it, relaxing", frac * diag, 100 * frac)
+                _log.info("routing margin %.3g m: start or goal not free with it, "
+                          "relaxing", extra_m)
+                continue
+            if hasattr(routed, "surely_connected") \
+                    and not routed.surely_connected(start, goal):
+                _log.info("routing margin %.3g m: the clearance raster does not prove a "
+                          "way through, relaxing", extra_m)
                 continue
         else:
             routed = space
+            if hasattr(routed, "may_connect") and not routed.may_connect(start, goal):
+                raise PlanningError(
+                    f"no route: the start {tuple(np.round(start, 4))} and the goal "
+                    f"{tuple(np.round(goal, 4))} are in parts of the free space that no "
+                    f"path at clearance {c:g} m joins (every passage between them is "
+                    f"narrower than {2 * c:g} m)")
+        t0 = time.perf_counter()
         try:
             path = plan_path(routed, start, goal, planner=mission.planner.name,
                              iterations=mission.planner.iterations, seed=mission.planner.seed,
                              goal_tolerance=0.0, turning_radius=turning,
                              time_limit=mission.planner.time_limit / 4, space_kind=kind,
                              start_heading=heading)
-            _log.info("routed with margin %.3g m (%g%% of the diagonal) on top of the "
-                      "clearance", frac * diag, 100 * frac)
-            return path
         except PlanningError as exc:
-            _log.info("routing margin %.3g m: no path (%s), relaxing", frac * diag, exc)
-            last_error = exc
+            path = _grid_seed(routed, start, goal, kind, t0, exc)
+            if path is None:
+                _log.info("routing margin %.3g m: no path (%s), relaxing", extra_m, exc)
+                last_error = exc
+                continue
+        _log.info("routed with margin %.3g m on top of the clearance (%s)", extra_m,
+                  path.planner)
+        if kind == "position" and mission.planner.center \
+                and hasattr(space, "clearance_raster"):
+            from navtool.core.path_centering import center_route
+
+            pts = center_route(np.asarray(path.waypoints), space)
+            length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+            path = replace(path, waypoints=pts, length=length)
+        return path
     raise last_error
+
+
+def _grid_seed(routed, start, goal, kind: str, t0: float, exc):
+    """Where OMPL found nothing but the raster proves a way: the certified-cell route.
+
+    Breadth-first through certified cells
+    (:meth:`navtool.core.free_space.FreeSpace2D.certified_route`), shortened by
+    shortcuts (:func:`navtool.core.path_centering.shortcut_polyline`); every segment is
+    free. Position routes only (a Dubins route must be drivable); None otherwise.
+    """
+    if kind != "position" or not hasattr(routed, "certified_route"):
+        return None
+    seed = routed.certified_route(start, goal)
+    if seed is None:
+        return None
+    from navtool.core.path_centering import shortcut_polyline
+    from navtool.io.ompl_planner import PlannedPath
+
+    pts = shortcut_polyline(seed, routed)
+    _log.info("OMPL found no path (%s); using the grid search through certified cells "
+              "(%d cells, %d vertices after shortcuts)", exc, len(seed), len(pts))
+    length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    return PlannedPath(waypoints=pts, planner="grid search (certified cells)",
+                       iterations_used=0, seconds=time.perf_counter() - t0, length=length)
 
 
 def start_margin(mission) -> float:
