@@ -15,6 +15,7 @@ __all__ = [
     "PlanningError",
     "SolverError",
     "TableError",
+    "EngineError",
     "Interrupted",
 ]
 
@@ -67,6 +68,10 @@ class SolverError(NavtoolError, RuntimeError):
 
 class TableError(InputError):
     """A success-function table is missing, corrupted or does not match its metadata."""
+
+
+class EngineError(NavtoolError, RuntimeError):
+    """The execution engine failed: a scheduler cannot be reached, workers are gone."""
 
 
 class Interrupted(BaseException):

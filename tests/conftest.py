@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,11 @@ if not SHARED.is_dir():  # CI lays shared/ beside the clone
     SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 MAPS = SHARED / "maps"
 REPO = Path(__file__).resolve().parents[1]
+
+# Commands run on the in-process engine unless a test chooses one (a Dask cluster per
+# command costs seconds); tests/test_distributed.py runs the Dask engines.
+os.environ.setdefault("NAVTOOL_ENGINE", "threads")
+os.environ.pop("NAVTOOL_SCHEDULER", None)
 
 
 def annulus_table(cells: int = 64, eps: float = 0.1) -> Table:

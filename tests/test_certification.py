@@ -97,13 +97,14 @@ def test_certificate_numbers_against_exact(mission):
     json.dumps(cert.to_json())
 
 
-@pytest.mark.parametrize("workers, window", [(1, 1), (2, 2), (2, 5)])
-def test_same_certificate_for_any_workers_and_window(mission, workers, window):
+@pytest.mark.parametrize("workers, window, chunk", [(1, 1, None), (2, 2, None),
+                                                   (2, 5, None), (1, 3, 100)])
+def test_same_certificate_for_any_workers_window_and_chunk(mission, workers, window, chunk):
     legs, _, _ = mission
     ref = certify(legs, [X0], control_rate=RATE, paths=700, seed=5, confidence=0.95,
                   require=0.6).to_json()
     other = certify(legs, [X0], control_rate=RATE, paths=700, seed=5, confidence=0.95,
-                    require=0.6, workers=workers, window=window).to_json()
+                    require=0.6, workers=workers, window=window, chunk=chunk).to_json()
     assert json.dumps(ref) == json.dumps(other)
 
 

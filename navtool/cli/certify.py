@@ -16,6 +16,8 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.engine_options import engine_options, open_cli_engine
+from navtool.errors import NavtoolError
 
 __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
 
@@ -58,7 +60,9 @@ def _step(ctx, param, value):
 @click.option("--confidence", type=float, default=0.95, show_default=True,
               callback=_probability, help="Confidence of every bound and of the verdict.")
 @click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
-              help="Threads for the simulation (results do not depend on it).")
+              help="Threads (--engine threads) or worker processes of the local Dask "
+                   "cluster; default: the cores. Results do not depend on it.")
+@engine_options
 @click.option("--dt", type=float, default=None, callback=_step,
               help="Euler–Maruyama step [s] (default: from Σ, the domains and the rate).")
 @click.option("--grid/--no-grid", default=True, show_default=True,
@@ -79,8 +83,13 @@ def _step(ctx, param, value):
 def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path | None,
             require: float | None, confidence: float, workers: int | None, dt: float | None,
             grid: bool, grid_cells: int, composable: bool, resume: Path | None,
-            timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None) -> None:
-    """Certify PLAN (plan.json) by simulating the bounded-input closed loop."""
+            timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None,
+            engine: str, scheduler: str | None) -> None:
+    """Certify PLAN (plan.json) by simulating the bounded-input closed loop.
+
+    The paths run on an engine (--engine, --scheduler; docs/distributed.md): the
+    certificate is the same bytes on any of them.
+    """
     from navtool.core.certification import certify as run_certify
     from navtool.core.closed_loop import closed_loop_table
     from navtool.io.certificate_file import (
@@ -92,6 +101,7 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
     from navtool.io.plan_file import load_placed_legs, plan_sha256
 
     plan_dict, model, rate, legs = load_placed_legs(plan, tables_dir)
+    plan_bytes = plan.read_bytes()
     sha = plan_sha256(plan)
     state = None
     if resume is not None:
@@ -125,33 +135,41 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
                 grid_seconds[0] += time.perf_counter() - t0
 
     show = not quiet() and not as_json
-    t_start = time.perf_counter()
-    try:
-        with progress_bar("sampling paths", paths, enabled=show) as update:
-            cert = run_certify(legs, plan_dict["start"], control_rate=rate, paths=paths,
-                               seed=seed, confidence=confidence, require=require,
-                               workers=workers, closed_loop_grid=closed, dt=dt,
-                               composable=composable, resume=state,
-                               window=max(2, workers or 2),
-                               progress=lambda done, total: update(done, total))
-    except BaseException as exc:  # noqa: B036 — keep the finished blocks, then re-raise
-        partial = getattr(exc, "partial_certificate", None)
-        if partial is None:
-            raise
-        cp = checkpoint_path(out)
-        write_certificate(certificate_json(partial, plan_file=plan, plan_sha256=sha,
-                                           plan=plan_dict, status="interrupted",
-                                           output=out), cp)
-        note = (f"{partial.paths} end-to-end paths kept in {cp}; continue with "
-                f"`navtool certify {plan} --resume {cp}`")
-        if hasattr(exc, "exit_code"):
-            exc.note = note
-            raise
-        click.echo(f"navtool: interrupted; {note}", err=True)
-        sys.exit(130)
+    with open_cli_engine(ctx, engine, scheduler, workers) as eng:
+        runner = eng.runner(legs, plan_bytes, tables_dir)
+        t_start = time.perf_counter()
+        try:
+            with progress_bar(f"sampling paths ({eng.describe()})", paths,
+                              enabled=show) as update:
+                cert = run_certify(legs, plan_dict["start"], control_rate=rate, paths=paths,
+                                   seed=seed, confidence=confidence, require=require,
+                                   runner=runner, closed_loop_grid=closed, dt=dt,
+                                   composable=composable, resume=state,
+                                   progress=lambda done, total: update(done, total),
+                                   **eng.certify_options(len(legs)))
+        except BaseException as exc:  # noqa: B036 — keep the finished blocks, then re-raise
+            partial = getattr(exc, "partial_certificate", None)
+            if partial is None:
+                raise
+            cp = checkpoint_path(out)
+            write_certificate(certificate_json(partial, plan_file=plan, plan_sha256=sha,
+                                               plan=plan_dict, status="interrupted",
+                                               output=out), cp)
+            note = (f"{partial.paths} end-to-end paths kept in {cp}; continue with "
+                    f"`navtool certify {plan} --resume {cp}`")
+            if hasattr(exc, "exit_code"):
+                exc.note = note
+                raise
+            if isinstance(exc, NavtoolError):  # e.g. the cluster failed mid-run
+                raise click.ClickException(f"{exc}; {note}") from None
+            if not isinstance(exc, KeyboardInterrupt):
+                raise
+            click.echo(f"navtool: interrupted; {note}", err=True)
+            sys.exit(130)
+        engine_name = eng.describe()
     seconds = time.perf_counter() - t_start
-    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0]}
-              if timings else None)
+    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0],
+               "engine": engine_name} if timings else None)
     doc = certificate_json(cert, plan_file=plan, plan_sha256=sha, plan=plan_dict,
                            timings=timing)
     write_certificate(doc, out)

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.engine_options import engine_options, open_cli_engine
 from navtool.errors import InputError
 
 __all__ = ["tables"]
@@ -44,9 +45,19 @@ def _resolve_table(ref: str, tables_dir: Path | None):
 @click.option("--only", default=None, help="Rebuild only catalog ids matching this glob.")
 @_tables_option
 @click.option("--json", "as_json", is_flag=True, help="Print what was built as JSON.")
-def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: Path | None,
-          as_json: bool) -> None:
-    """Regenerate the shipped catalog deterministically, or solve one --spec leg."""
+@click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
+              help="Worker processes of the local Dask cluster (default: the cores).")
+@engine_options
+@click.pass_context
+def build(ctx: click.Context, spec: Path | None, output: Path | None, only: str | None,
+          tables_dir: Path | None, as_json: bool, workers: int | None, engine: str,
+          scheduler: str | None) -> None:
+    """Regenerate the shipped catalog deterministically, or solve one --spec leg.
+
+    The catalog's tables are solved one task per table on the engine (--engine,
+    --scheduler; docs/distributed.md) and written here as they finish; the files do
+    not depend on the engine.
+    """
     from navtool.core.catalog import build_table, default_catalog
     from navtool.io.table_file import save_table
 
@@ -81,10 +92,13 @@ def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: 
     if not todo:
         raise click.BadParameter(f"no catalog id matches {only!r}", param_hint="--only")
     entries = dict(existing)
-    rows = []
-    with progress_bar("building tables", len(todo), enabled=not quiet() and not as_json) as upd:
-        for i, ts in enumerate(todo):
-            table = build_table(ts)
+    rows: list[dict | None] = [None] * len(todo)
+    show = not quiet() and not as_json
+    with open_cli_engine(ctx, engine, scheduler, workers) as eng, \
+            progress_bar(f"building tables ({eng.describe()})", len(todo),
+                         enabled=show) as upd:
+        for done, (i, table) in enumerate(eng.map(build_table, todo), start=1):
+            ts = todo[i]
             fname = f"{ts.id}.npz"
             digest = save_table(table, directory / fname)
             err = table.meta.get("error_estimate")
@@ -92,8 +106,8 @@ def build(spec: Path | None, output: Path | None, only: str | None, tables_dir: 
                                           ts.heading_cells,
                                           None if err is None or not math.isfinite(err)
                                           else float(err))
-            rows.append(_row(ts.id, table, digest, directory / fname))
-            upd(i + 1)
+            rows[i] = _row(ts.id, table, digest, directory / fname)
+            upd(done)
     order = [s.id for s in specs] + sorted(set(entries) - {s.id for s in specs})
     Catalog(directory, [entries[k] for k in order if k in entries]).write()
     if as_json:

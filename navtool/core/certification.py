@@ -27,7 +27,8 @@ candidates together cost about as many leg-paths as the end-to-end stream.
 Reproducibility: the root seed's child (0,) is the end-to-end stream, (2, i, j)
 candidate j of leg i; block b of a stream is that stream's child b. Results are folded
 in block order, so the certificate is the same for any runner (threads, processes,
-machines) and any window, and a run resumed from its state equals one longer run.
+machines), any window and any chunk size, and a run resumed from its state equals one
+longer run.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from navtool.core.sampling import (
     SimTask,
     candidate_stream,
     local_runner,
+    split_task,
 )
 from navtool.core.simulate import BLOCK, default_dt, default_time_cap
 from navtool.core.stats import (
@@ -354,7 +356,7 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
             n_positions: int | None = None, n_headings: int = 8,
             resume: SamplingState | None = None,
             on_state: Callable[[SamplingState], None] | None = None, window: int = 2,
-            mixture: BetaMixture | None = None) -> Certificate:
+            mixture: BetaMixture | None = None, chunk: int | None = None) -> Certificate:
     """Certify a plan by closed-loop Monte Carlo (and the grid, if a solver is given).
 
     Parameters
@@ -401,6 +403,11 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
         Prior of the confidence sequences (default
         :meth:`~navtool.core.stats.BetaMixture.for_requirement`: centred at ``require``,
         else the default mixture).
+    chunk
+        Most paths × legs in one task handed to the runner: bigger tasks are cut in
+        block order (:func:`~navtool.core.sampling.split_task`) so that many workers
+        share a round; ``None`` (default) keeps one task per stream group. The result
+        does not depend on it.
 
     Returns
     -------
@@ -468,12 +475,18 @@ def certify(legs: Sequence[PlacedTable], start_state, *, control_rate: float, pa
                 if specs:
                     tasks.append(SimTask(tuple(specs), CANDIDATE_BLOCK, i, i, settings))
                     owners.append((i, who))
-            results: dict[int, list[BlockSummary]] = {}
-            for k, summaries in run(tasks):
-                results[k] = summaries
+            # cut big tasks into pieces for many workers; pieces concatenate in order
+            jobs = [(t, piece) for t, task in enumerate(tasks)
+                    for piece in split_task(task, chunk)]
+            finished: dict[int, list[BlockSummary]] = {}
+            for k, summaries in run([piece for _, piece in jobs]):
+                finished[k] = summaries
                 if progress is not None:
-                    progress(min(total, done_paths() + sum(tasks[t].paths for t in results)),
-                             total)
+                    progress(min(total, done_paths() + sum(jobs[j][1].paths
+                                                           for j in finished)), total)
+            results: dict[int, list[BlockSummary]] = {t: [] for t in range(len(tasks))}
+            for k, (t, _) in enumerate(jobs):
+                results[t].extend(finished[k])
             # fold the end-to-end blocks in order, looking after every block
             for s in results[0]:
                 state.mission.add(s)

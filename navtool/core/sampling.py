@@ -31,6 +31,7 @@ __all__ = [
     "BlockSpec",
     "SimSettings",
     "SimTask",
+    "split_task",
     "BlockSummary",
     "run_task",
     "Runner",
@@ -85,6 +86,25 @@ class SimTask:
     def paths(self) -> int:
         """Number of paths in the task."""
         return len(self.blocks) * self.block_size
+
+
+def split_task(task: SimTask, max_leg_paths: int | None) -> list[SimTask]:
+    """Cut ``task`` into consecutive pieces of at most ``max_leg_paths`` paths × legs.
+
+    The work of a block is about its paths times the legs it simulates; every piece
+    holds at least one block, and the pieces' blocks, concatenated in order, are the
+    task's. Running the pieces and concatenating their summaries gives exactly
+    ``run_task(legs, task)`` (blocks do not share random numbers), so a runner with many
+    workers can spread one big task without changing a number. ``None``: no cut.
+    """
+    if max_leg_paths is None:
+        return [task]
+    legs = task.last_leg - task.first_leg + 1
+    per = max(1, int(max_leg_paths) // (task.block_size * legs))
+    if per >= len(task.blocks):
+        return [task]
+    return [SimTask(task.blocks[i:i + per], task.block_size, task.first_leg, task.last_leg,
+                    task.settings) for i in range(0, len(task.blocks), per)]
 
 
 def _hist(values: np.ndarray) -> dict[int, int]:
