@@ -80,7 +80,10 @@ def _update_readme() -> None:
         if mod_path.exists():
             mod = _load(mod_path)
             if hasattr(mod, "summary"):
-                rows = mod.summary(data["result"])
+                try:
+                    rows = mod.summary(data["result"])
+                except (KeyError, IndexError, TypeError):  # results older than the module
+                    rows = None
         if rows is None:
             rows = []
             _flatten("", data["result"], rows)

@@ -328,3 +328,29 @@ def test_sigterm_on_the_dask_engine_keeps_a_checkpoint(plan2, tmp_path):
     cp = out.with_name("c.checkpoint.json")
     assert cp.is_file() and not out.exists()
     assert json.loads(cp.read_text())["status"] == "interrupted"
+
+
+def test_a_worker_with_other_tables_names_the_table(plan2, tmp_path):
+    from navtool.errors import TableError
+    from navtool.io import dask_engine as de
+    from navtool.io.catalog_file import default_tables_dir
+
+    catalog = json.loads((default_tables_dir() / "catalog.json").read_text())
+    used = json.loads(plan2.read_text())["legs"][0]["table"]["id"]
+    for entry in catalog["tables"]:
+        if entry["id"] == used:
+            entry["sha256"] = "0" * 64  # this worker's catalog holds another table
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "catalog.json").write_text(json.dumps(catalog))
+    data = plan2.read_bytes()
+    key = de.plan_key(data, str(other))
+    plugin = de.PlanPlugin(key, data, str(other))
+    plugin.setup(None)
+    try:
+        with pytest.raises(TableError, match=used):
+            de.worker_legs(key)
+    finally:
+        plugin.teardown(None)
+    with pytest.raises(de.EngineError, match="was not given plan"):
+        de.worker_legs(key)
