@@ -10,11 +10,12 @@ requirement (so every run simulates the same paths) on
 
 Throughput is path-steps per second (Euler–Maruyama steps of every simulated path,
 end-to-end and candidate streams; Σ time on each leg / dt); the overhead per task is
-the 1-worker cluster's extra seconds over the in-process run of the same tasks,
-divided by the tasks. Cluster start, warm-up (one short certify first) and shutdown are
-timed apart. The three certificates must be equal. Done-when (issue 15): 2 workers ≥
-1.7 × 1 worker on this 2-core machine — run it on a quiet machine (the load averages
-before and after are recorded).
+measured with tasks of one one-step path (their wall time per worker thread, less
+the in-process engine's), and the 1-worker cluster's extra seconds over the in-process
+run of the same tasks are given per 256-path block. Cluster start, warm-up (two tiny
+tasks per worker first) and shutdown are timed apart. The three certificates must be
+equal. Done-when (issue 15): 2 workers ≥ 1.7 × 1 worker on this 2-core machine — run
+it on a quiet machine (the load averages before and after are recorded).
 """
 
 from __future__ import annotations
@@ -26,8 +27,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PATHS = 4096  # end-to-end paths of the timed runs (16 blocks)
+PATHS = 2048  # end-to-end paths of the timed runs (8 blocks of 256)
 SEED = 1
+TINY_TASKS = 200  # one-path one-step tasks that measure the cost of a task
 
 
 def _counting(runner, dt, tally):
@@ -42,23 +44,40 @@ def _counting(runner, dt, tally):
     return run
 
 
+def _tiny_tasks(legs, plan, rate, dt, n):
+    """``n`` tasks of one one-step path each: what a task costs beyond its kernel time."""
+    from navtool.core.sampling import MISSION_STREAM, BlockSpec, SimSettings, SimTask
+
+    settings = SimSettings(SEED, float(rate), float(dt), tuple(dt for _ in legs))
+    start = tuple(float(v) for v in plan["start"])
+    return [SimTask((BlockSpec(MISSION_STREAM, b, start),), 1, 0, 0, settings)
+            for b in range(n)]
+
+
 def _timed(engine, legs, plan, rate, plan_bytes, dt, options):
     from navtool.core.certification import certify
 
     # warm-up: every worker loads the plan and the kernel before the clock starts
     t0 = time.perf_counter()
-    certify(legs, plan["start"], control_rate=rate, paths=256, seed=SEED + 1, dt=dt,
-            runner=engine.runner(legs, plan_bytes), **options)
+    runner = engine.runner(legs, plan_bytes)
+    for _ in runner(_tiny_tasks(legs, plan, rate, dt, 2 * engine.slots)):
+        pass
     warm = time.perf_counter() - t0
+    # the cost of a task beyond its kernel time: tiny tasks, one call
+    tiny = _tiny_tasks(legs, plan, rate, dt, TINY_TASKS)
+    t0 = time.perf_counter()
+    for _ in runner(tiny):
+        pass
+    per_task = (time.perf_counter() - t0) / len(tiny) * engine.slots
     tally = {"tasks": 0, "path_steps": 0.0}
-    runner = _counting(engine.runner(legs, plan_bytes), dt, tally)
     t0 = time.perf_counter()
     cert = certify(legs, plan["start"], control_rate=rate, paths=PATHS, seed=SEED, dt=dt,
-                   runner=runner, **options)
+                   runner=_counting(runner, dt, tally), **options)
     seconds = time.perf_counter() - t0
     return cert, {"seconds": seconds, "warm_up_seconds": warm, "tasks": tally["tasks"],
                   "path_steps": tally["path_steps"],
                   "path_steps_per_s": tally["path_steps"] / seconds,
+                  "seconds_per_tiny_task_per_slot": per_task,
                   "window": options["window"], "chunk": options["chunk"]}
 
 
@@ -111,8 +130,10 @@ def run() -> dict:
         "same_certificate": same,
         "ratio_2_over_1_worker": two["path_steps_per_s"] / one["path_steps_per_s"],
         "ratio_2_workers_over_in_process": two["path_steps_per_s"] / base["path_steps_per_s"],
-        "overhead_per_task_ms": 1e3 * (one["seconds"] - base["seconds"]) / one["tasks"],
-        "overhead_per_block_ms": 1e3 * (one["seconds"] - base["seconds"]) / blocks,
+        "overhead_per_task_ms": 1e3 * (one["seconds_per_tiny_task_per_slot"]
+                                       - base["seconds_per_tiny_task_per_slot"]),
+        "overhead_1_worker_vs_in_process_per_block_ms":
+            1e3 * (one["seconds"] - base["seconds"]) / blocks,
         "load_average_after": list(os.getloadavg()),
     })
     if not same:
@@ -128,8 +149,10 @@ def summary(result: dict) -> list[tuple[str, object]]:
          f"{runs['dask_1']['path_steps_per_s']:.3g} / "
          f"{runs['dask_2']['path_steps_per_s']:.3g}"),
         ("ratio 2 workers / 1 worker", f"{result['ratio_2_over_1_worker']:.2f}"),
-        ("overhead per task / per 256-path block [ms]",
-         f"{result['overhead_per_task_ms']:.1f} / {result['overhead_per_block_ms']:.1f}"),
+        ("Dask overhead per task [ms] (tasks of one path, one step)",
+         f"{result['overhead_per_task_ms']:.2f}"),
+        ("Dask 1 worker vs in-process, extra seconds per 256-path block [ms]",
+         f"{result['overhead_1_worker_vs_in_process_per_block_ms']:.0f}"),
         ("LocalCluster start / close [s] (2 workers)",
          f"{runs['dask_2']['start_seconds']:.1f} / {runs['dask_2']['close_seconds']:.1f}"),
         ("load average before / after", f"{result['load_average_before'][0]:.2f} / "

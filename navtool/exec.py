@@ -131,8 +131,9 @@ class ThreadEngine(Engine):
         return 1
 
     def describe(self) -> str:
-        """E.g. ``threads (2)``."""
-        return f"threads ({self.threads or available_cores()})"
+        """E.g. ``2 threads``."""
+        n = self.threads or available_cores()
+        return f"{n} thread{'s' if n != 1 else ''}"
 
     def runner(self, legs, plan_bytes=None, tables_dir=None) -> Runner:
         """:func:`navtool.core.sampling.local_runner` on the given legs."""

@@ -139,7 +139,7 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
         runner = eng.runner(legs, plan_bytes, tables_dir)
         t_start = time.perf_counter()
         try:
-            with progress_bar(f"sampling paths ({eng.describe()})", paths,
+            with progress_bar(f"sampling paths · {eng.describe()}", paths,
                               enabled=show) as update:
                 cert = run_certify(legs, plan_dict["start"], control_rate=rate, paths=paths,
                                    seed=seed, confidence=confidence, require=require,

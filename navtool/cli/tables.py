@@ -95,7 +95,7 @@ def build(ctx: click.Context, spec: Path | None, output: Path | None, only: str 
     rows: list[dict | None] = [None] * len(todo)
     show = not quiet() and not as_json
     with open_cli_engine(ctx, engine, scheduler, workers) as eng, \
-            progress_bar(f"building tables ({eng.describe()})", len(todo),
+            progress_bar(f"building tables · {eng.describe()}", len(todo),
                          enabled=show) as upd:
         for done, (i, table) in enumerate(eng.map(build_table, todo), start=1):
             ts = todo[i]

@@ -253,11 +253,13 @@ class DaskEngine(Engine):
         return max(1, sum(self.client.nthreads().values()))
 
     def describe(self) -> str:
-        """E.g. ``dask LocalCluster (2 workers)``."""
+        """E.g. ``dask, 2 local workers`` or ``dask at tcp://10.0.0.5:8786, 8 workers``."""
         workers = len(self.client.nthreads())
-        where = "LocalCluster" if self.cluster is not None else self.client.scheduler.address
-        return f"dask {where} ({workers} worker{'s' if workers != 1 else ''}, " \
-               f"{self.slots} thread{'s' if self.slots != 1 else ''})"
+        plural = "s" if workers != 1 else ""
+        if self.cluster is not None:
+            return f"dask, {workers} local worker{plural}"
+        threads = "" if self.slots == workers else f" ({self.slots} threads)"
+        return f"dask at {self.client.scheduler.address}, {workers} worker{plural}{threads}"
 
     def certify_options(self, n_legs: int) -> dict:
         """Four end-to-end blocks per worker thread in flight; tasks cut to one block's work."""
@@ -311,9 +313,10 @@ class DaskEngine(Engine):
     def _as_completed(self, futures):
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for future, result in as_completed(futures, loop=self.client.loop,
-                                                 with_results=True):
-                yield index[future.key], result
+            # results in batches of what has finished: one gather per batch
+            for batch in as_completed(futures, loop=self.client.loop).batches():
+                for future, result in zip(batch, self.client.gather(batch), strict=True):
+                    yield index[future.key], result
         except _CLUSTER_ERRORS as exc:
             raise _engine_error(exc) from None
         finally:
