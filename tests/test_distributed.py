@@ -189,14 +189,15 @@ def test_local_cluster_workers_one_numba_thread_and_reused_runner(loaded, plan2,
     assert opts["window"] == 8 and opts["chunk"] == 256 * 2
     # a decided run stops at its first deciding block, however much was in flight;
     # two certify calls on one engine (as `plan --require` makes them) both match
+    certs = []
     for options in ({"paths": 4096, "seed": 3, "require": 0.5},
                     {"paths": 1024, "seed": 4, "require": 0.99}):
         ref = _reference(loaded, **options)
         runner = local_engine.runner(legs, plan2.read_bytes())
-        cert = certify(legs, plan["start"], control_rate=rate, runner=runner,
-                       **opts, **options)
-        assert json.dumps(cert.to_json()) == ref
-    assert cert.decision == "FAIL"
+        certs.append(certify(legs, plan["start"], control_rate=rate, runner=runner,
+                             **opts, **options))
+        assert json.dumps(certs[-1].to_json()) == ref
+    assert certs[0].decision == "PASS" and certs[0].paths == 256  # 8 blocks were in flight
     info = list(local_engine.worker_info.values())
     assert len(info) == 2 and all(w["numba_threads"] == 1 for w in info)
     assert len({w["pid"] for w in info} | {os.getpid()}) == 3  # two other processes
