@@ -331,7 +331,7 @@ def test_sigterm_on_the_dask_engine_keeps_a_checkpoint(plan2, tmp_path):
     assert json.loads(cp.read_text())["status"] == "interrupted"
 
 
-def test_a_worker_with_other_tables_names_the_table(plan2, tmp_path):
+def test_a_worker_with_other_tables_names_the_table(loaded, plan2, tmp_path, local_engine):
     from navtool.errors import TableError
     from navtool.io import dask_engine as de
     from navtool.io.catalog_file import default_tables_dir
@@ -355,3 +355,9 @@ def test_a_worker_with_other_tables_names_the_table(plan2, tmp_path):
         plugin.teardown(None)
     with pytest.raises(de.EngineError, match="was not given plan"):
         de.worker_legs(key)
+    # through the cluster: the workers' error comes back as one line naming them
+    plan, rate, legs = loaded
+    runner = local_engine.runner(legs, data, other)
+    with pytest.raises(de.EngineError, match=f"the Dask worker tcp://127.0.0.1:.* cannot "
+                                             f"load the plan: .*{used}"):
+        certify(legs, plan["start"], control_rate=rate, paths=256, seed=1, runner=runner)

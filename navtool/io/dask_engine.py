@@ -43,7 +43,7 @@ from distributed import Client, KilledWorker, LocalCluster, WorkerPlugin, as_com
 
 from navtool.core.sampling import BlockSummary, Runner, SimTask, run_task
 from navtool.core.simulate import BLOCK
-from navtool.errors import EngineError
+from navtool.errors import EngineError, NavtoolError
 from navtool.exec import Engine
 from navtool.io.atomic import atomic_write_bytes
 
@@ -298,7 +298,12 @@ class DaskEngine(Engine):
                                           allow_other_workers=True, pure=False,
                                           retries=RETRIES)
                        for w in todo]
-            for w, info in zip(todo, self.client.gather(futures), strict=True):
+            for w, future in zip(todo, futures, strict=True):
+                try:
+                    info = future.result()
+                except NavtoolError as exc:  # e.g. this worker's tables are others
+                    raise EngineError(f"the Dask worker {w} cannot load the plan: "
+                                      f"{exc}") from None
                 self._warm[key].add(w)
                 self.worker_info[w] = info
         except _CLUSTER_ERRORS as exc:
