@@ -26,10 +26,11 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from navtool.core.sampling import Runner, local_runner
-from navtool.core.tables import PlacedTable
+if TYPE_CHECKING:  # light at import: the command line reads ENGINES for --help
+    from navtool.core.sampling import Runner
+    from navtool.core.tables import PlacedTable
 
 __all__ = [
     "ENGINES",
@@ -137,6 +138,8 @@ class ThreadEngine(Engine):
 
     def runner(self, legs, plan_bytes=None, tables_dir=None) -> Runner:
         """:func:`navtool.core.sampling.local_runner` on the given legs."""
+        from navtool.core.sampling import local_runner
+
         return local_runner(legs, self.threads)
 
     def certify_options(self, n_legs: int) -> dict:

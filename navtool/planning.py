@@ -1,19 +1,20 @@
 """The ``plan`` pipeline: mission → OMPL path → waypoints and maximal domains → tables.
 
 Application layer (no terminal, no click): used by ``navtool plan``, the tests and the
-benchmarks. Data flow (DESIGN.md §5): io.mission → io.ompl_planner → core.domains →
+benchmarks. Data flow (docs/design.md §5): io.mission → io.ompl_planner → core.domains →
 core.catalog/tables → the plan dict written by io.plan_file.
 
 Objective of "maximal" (docs/plan-format.md): for every leg and every catalog shape the
 largest scale at which the placed shape fits the free space with both goal sets inside
 (paper eq. 13); among the shapes, the one whose expected optimal control cost
-−log g at the leg's start waypoint is least — the cost the robot pays (DESIGN.md §2:
+−log g at the leg's start waypoint is least — the cost the robot pays (docs/design.md §2:
 the expected cost of the unbounded optimal law from q₀ is −log g(q₀)). For the car the
 cost is read from the table of the shape whose κ is nearest the one the leg would have.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -35,6 +36,8 @@ from navtool.core.tables import PlacedTable
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 
 __all__ = ["PlanResult", "plan_mission", "law_spec", "leg_laws"]
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -246,14 +249,20 @@ def _route(mission, space, start, goal, turning):
         if frac > 0:
             routed = replace(mission, clearance=mission.clearance + frac * diag).free_space()
             if not (routed.is_free(start[None])[0] and routed.is_free(goal[None])[0]):
+                _log.info("routing margin %.3g m (%g%% of the diagonal): start or goal not "
+                          "free with it, relaxing", frac * diag, 100 * frac)
                 continue
         else:
             routed = space
         try:
-            return plan_path(routed, start, goal, planner=mission.planner.name,
+            path = plan_path(routed, start, goal, planner=mission.planner.name,
                              iterations=mission.planner.iterations, seed=mission.planner.seed,
                              goal_tolerance=0.0, turning_radius=turning)
+            _log.info("routed with margin %.3g m (%g%% of the diagonal) on top of the "
+                      "clearance", frac * diag, 100 * frac)
+            return path
         except PlanningError as exc:
+            _log.info("routing margin %.3g m: no path (%s), relaxing", frac * diag, exc)
             last_error = exc
     raise last_error
 
