@@ -3,19 +3,17 @@
 The shipped 2-D mission (two_disks) is certified with a fixed budget and no
 requirement (so every run simulates the same paths) on
 
-* the in-process engine, one thread, with the same tasks as the 1-worker cluster
-  (its window and chunk): the kernel's own time, the base of the overhead;
 * a LocalCluster of 1 single-threaded worker process;
 * a LocalCluster of 2 single-threaded worker processes.
 
 Throughput is path-steps per second (Euler–Maruyama steps of every simulated path,
-end-to-end and candidate streams; Σ time on each leg / dt); the overhead per task is
-measured with tasks of one one-step path (their wall time per worker thread, less
-the in-process engine's), and the 1-worker cluster's extra seconds over the in-process
-run of the same tasks are given per 256-path block. Cluster start, warm-up (two tiny
-tasks per worker first) and shutdown are timed apart. The three certificates must be
-equal. Done-when (issue 15): 2 workers ≥ 1.7 × 1 worker on this 2-core machine — run
-it on a quiet machine (the load averages before and after are recorded).
+end-to-end and candidate streams; Σ time on each leg / dt). The overhead per task is
+measured with tasks of one one-step path: their wall time per worker thread on the
+cluster, less the same tasks' time on the in-process engine (one thread). Cluster
+start, warm-up (two tiny tasks per worker first) and shutdown are timed apart. The two
+certificates must be equal. Done-when (issue 15): 2 workers ≥ 1.7 × 1 worker on this
+2-core machine — run it on a quiet machine (the load averages before and after are
+recorded).
 """
 
 from __future__ import annotations
@@ -54,7 +52,7 @@ def _tiny_tasks(legs, plan, rate, dt, n):
             for b in range(n)]
 
 
-def _timed(engine, legs, plan, rate, plan_bytes, dt, options):
+def _timed(engine, legs, plan, rate, plan_bytes, dt, options, paths=PATHS):
     from navtool.core.certification import certify
 
     # warm-up: every worker loads the plan and the kernel before the clock starts
@@ -71,7 +69,9 @@ def _timed(engine, legs, plan, rate, plan_bytes, dt, options):
     per_task = (time.perf_counter() - t0) / len(tiny) * engine.slots
     tally = {"tasks": 0, "path_steps": 0.0}
     t0 = time.perf_counter()
-    cert = certify(legs, plan["start"], control_rate=rate, paths=PATHS, seed=SEED, dt=dt,
+    if not paths:
+        return None, {"seconds_per_tiny_task_per_slot": per_task}
+    cert = certify(legs, plan["start"], control_rate=rate, paths=paths, seed=SEED, dt=dt,
                    runner=_counting(runner, dt, tally), **options)
     seconds = time.perf_counter() - t0
     return cert, {"seconds": seconds, "warm_up_seconds": warm, "tasks": tally["tasks"],
@@ -119,21 +119,17 @@ def run() -> dict:
                 engine.close()
                 close = time.perf_counter() - t0
             runs[f"dask_{workers}"].update({"start_seconds": start, "close_seconds": close})
-            if workers == 1:
-                certs[0], runs["threads_1"] = _timed(ThreadEngine(1), legs, plan, rate,
-                                                     plan_bytes, dt, options)
+        _, base = _timed(ThreadEngine(1), legs, plan, rate, plan_bytes, dt, options, 0)
     same = len({json.dumps(c.to_json()) for c in certs.values()}) == 1
-    one, two, base = runs["dask_1"], runs["dask_2"], runs["threads_1"]
-    blocks = PATHS // BLOCK
+    one, two = runs["dask_1"], runs["dask_2"]
     out.update({
         "runs": runs,
         "same_certificate": same,
+        "blocks": PATHS // BLOCK,
         "ratio_2_over_1_worker": two["path_steps_per_s"] / one["path_steps_per_s"],
-        "ratio_2_workers_over_in_process": two["path_steps_per_s"] / base["path_steps_per_s"],
+        "in_process_seconds_per_tiny_task": base["seconds_per_tiny_task_per_slot"],
         "overhead_per_task_ms": 1e3 * (one["seconds_per_tiny_task_per_slot"]
                                        - base["seconds_per_tiny_task_per_slot"]),
-        "overhead_1_worker_vs_in_process_per_block_ms":
-            1e3 * (one["seconds"] - base["seconds"]) / blocks,
         "load_average_after": list(os.getloadavg()),
     })
     if not same:
@@ -144,15 +140,12 @@ def run() -> dict:
 def summary(result: dict) -> list[tuple[str, object]]:
     runs = result["runs"]
     return [
-        ("two_disks certify, path-steps/s: in-process 1 thread / Dask 1 worker / 2 workers",
-         f"{runs['threads_1']['path_steps_per_s']:.3g} / "
+        ("two_disks certify, path-steps/s: Dask 1 worker / LocalCluster of 2",
          f"{runs['dask_1']['path_steps_per_s']:.3g} / "
          f"{runs['dask_2']['path_steps_per_s']:.3g}"),
         ("ratio 2 workers / 1 worker", f"{result['ratio_2_over_1_worker']:.2f}"),
         ("Dask overhead per task [ms] (tasks of one path, one step)",
-         f"{result['overhead_per_task_ms']:.2f}"),
-        ("Dask 1 worker vs in-process, extra seconds per 256-path block [ms]",
-         f"{result['overhead_1_worker_vs_in_process_per_block_ms']:.0f}"),
+         f"{result['overhead_per_task_ms']:.1f}"),
         ("LocalCluster start / close [s] (2 workers)",
          f"{runs['dask_2']['start_seconds']:.1f} / {runs['dask_2']['close_seconds']:.1f}"),
         ("load average before / after", f"{result['load_average_before'][0]:.2f} / "

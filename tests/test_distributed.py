@@ -186,7 +186,7 @@ def test_local_cluster_workers_one_numba_thread_and_reused_runner(loaded, plan2,
     plan, rate, legs = loaded
     assert isinstance(local_engine, DaskEngine) and local_engine.slots == 2
     opts = local_engine.certify_options(len(legs))
-    assert opts["window"] == 8 and opts["chunk"] == 256 * 2
+    assert opts["window"] == 8 and opts["chunk"] == 256 * 2 // 4
     # a decided run stops at its first deciding block, however much was in flight;
     # two certify calls on one engine (as `plan --require` makes them) both match
     certs = []

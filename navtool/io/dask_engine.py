@@ -65,6 +65,8 @@ WORKER_TIMEOUT = 60.0
 #: End-to-end blocks in flight per task slot: enough that a round's last tasks leave
 #: little idle time, few enough that a decided run wastes at most a round.
 WINDOW_PER_SLOT = 4
+#: Tasks per end-to-end block's work (paths × legs) when a round's tasks are cut.
+CHUNK_PER_BLOCK = 4
 #: Plans whose legs a worker keeps (``plan --require`` certifies several).
 LEGS_CACHE = 4
 
@@ -262,8 +264,14 @@ class DaskEngine(Engine):
         return f"dask at {self.client.scheduler.address}, {workers} worker{plural}{threads}"
 
     def certify_options(self, n_legs: int) -> dict:
-        """Four end-to-end blocks per worker thread in flight; tasks cut to one block's work."""
-        return {"window": WINDOW_PER_SLOT * self.slots, "chunk": BLOCK * max(1, n_legs)}
+        """Four end-to-end blocks per worker thread in flight, tasks cut to a quarter block.
+
+        An end-to-end task stays one block (the smallest piece); a leg's candidate
+        blocks are cut to a quarter of an end-to-end block's paths × legs, so the last
+        tasks of a round are small and the workers finish it together.
+        """
+        return {"window": WINDOW_PER_SLOT * self.slots,
+                "chunk": max(1, BLOCK * max(1, n_legs) // CHUNK_PER_BLOCK)}
 
     def runner(self, legs, plan_bytes=None, tables_dir=None) -> Runner:
         """Register the plan with the workers; return a runner of its tasks."""
