@@ -79,12 +79,18 @@ class Mission:
     text: str
 
     @classmethod
-    def from_file(cls, path: PathLike) -> Mission:
-        """Read and validate a mission file (relative map paths resolve beside it)."""
-        from navtool.io.mission import load_mission as _load
+    def from_file(cls, path: PathLike, limits=None) -> Mission:
+        """Read and validate a mission file (relative map paths resolve beside it).
 
-        spec = _load(path)
-        return cls(spec, Path(path).read_bytes().decode("utf-8"))
+        ``limits``: the planning budgets (:class:`navtool.io.limits.Limits`; default:
+        the documented defaults, docs/hostile-input.md).
+        """
+        from navtool.io.mission import load_mission as _load
+        from navtool.io.reading import read_capped
+
+        raw = read_capped(path, "mission")  # read once: the text is what was validated
+        spec = _load(path, limits, text=raw)
+        return cls(spec, raw.decode("utf-8"))
 
     @classmethod
     def from_toml(cls, text: str, base: PathLike = ".") -> Mission:
@@ -148,6 +154,11 @@ class Plan:
         pictures.
     ompl_seconds, fitting_seconds
         Time spent in OMPL and in domain fitting (plans made in this process).
+    certificate
+        With ``plan(..., require=P)``: the certificate of the plan's last round.
+    requirement
+        With ``plan(..., require=P)``: ``{required, confidence, decision, rounds,
+        infeasible}`` (docs/law.md, "plan --require").
 
     Examples
     --------
@@ -165,6 +176,8 @@ class Plan:
     free_geometry: Any = None
     ompl_seconds: float | None = None
     fitting_seconds: float | None = None
+    certificate: Certificate | None = None
+    requirement: dict | None = None
     _raw: bytes | None = field(default=None, repr=False)
 
     @classmethod
@@ -328,13 +341,17 @@ class Certificate:
 
 
 # ----------------------------------------------------------------------- functions
-def load_mission(path: PathLike) -> Mission:
+def load_mission(path: PathLike, limits=None) -> Mission:
     """Read and validate a mission file.
 
     Parameters
     ----------
     path
         A ``navtool.mission/1`` TOML file (docs/mission-format.md).
+    limits
+        Planning budgets (:class:`navtool.io.limits.Limits`): obstacles, map cells,
+        extent over clearance, memory; default the documented limits
+        (docs/hostile-input.md). Beyond one: a :class:`navtool.errors.LimitError`.
 
     Returns
     -------
@@ -351,7 +368,7 @@ def load_mission(path: PathLike) -> Mission:
     >>> navtool.load_mission("missions/two_disks.toml").name
     'two disks (paper Fig. 2)'
     """
-    return Mission.from_file(path)
+    return Mission.from_file(path, limits)
 
 
 def _as_mission(mission: Mission | PathLike) -> Mission:
@@ -386,8 +403,11 @@ def _as_plan(plan: Plan | PathLike) -> Plan:
 
 
 def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
-         progress: Callable[[str], None] | None = None) -> Plan:
-    """Plan a mission: OMPL waypoints, the maximal domain and a table per leg.
+         progress: Callable[[str], None] | None = None, require: float | None = None,
+         confidence: float = 0.95, paths: int = 4096, seed: int = 1, rounds: int = 4,
+         workers: int | None = None, output: PathLike | None = None,
+         sample_progress: Callable[[int, int], None] | None = None) -> Plan:
+    """Plan a mission: OMPL waypoints, the maximal domain, a table and a law per leg.
 
     Parameters
     ----------
@@ -397,6 +417,19 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
         Catalog folder (default: ``$NAVTOOL_TABLES`` or the shipped ``tables/``).
     progress
         Called with a short message at each stage.
+    require
+        A required end-to-end success P: plan, certify, raise the margins of the legs
+        that lose paths, and repeat (at most ``rounds`` times) until P is certified
+        (docs/law.md). The plan's :attr:`Plan.certificate` and
+        :attr:`Plan.requirement` say how it went.
+    confidence
+        Overall confidence C of the verdict (each round is certified at 1 − (1 − C)/K).
+    paths, seed, rounds, workers
+        Budget and root seed of each round's certification, the most rounds K, threads.
+    output
+        Where the plan will be saved (recorded in the certificate).
+    sample_progress
+        ``callable(done, total)`` while a round samples paths.
 
     Returns
     -------
@@ -414,19 +447,41 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
     >>> p = navtool.plan("missions/particle_1d.toml")
     >>> p.legs[0]["table"]["id"]
     'si1-c0p5-e0p05'
+    >>> q = navtool.plan("missions/particle_1d.toml", require=0.9, paths=512)
+    >>> q.requirement["decision"], q.certificate.decision
+    ('PASS', 'PASS')
     """
     from navtool.errors import GeometryError, PlanningError
     from navtool.io.catalog_file import Catalog
-    from navtool.planning import plan_mission
+    from navtool.planning import plan_for_requirement, plan_mission
 
     m = _as_mission(mission)
     catalog = Catalog.open(tables)
     try:
-        result = plan_mission(m.spec, catalog, progress=progress)
+        if require is None:
+            result = plan_mission(m.spec, catalog, progress=progress)
+        else:
+            result = plan_for_requirement(m.spec, catalog, require, confidence, paths=paths,
+                                          seed=seed, rounds=rounds, tables_dir=tables,
+                                          workers=workers, progress=progress,
+                                          sample_progress=sample_progress)
     except (PlanningError, GeometryError) as exc:
         raise type(exc)(f"{m.source}: {exc}") from None
-    return Plan(result.plan, mission=m, free_geometry=result.free_geometry,
-                ompl_seconds=result.ompl_seconds, fitting_seconds=result.fitting_seconds)
+    out = Plan(result.plan, mission=m, free_geometry=result.free_geometry,
+               ompl_seconds=result.ompl_seconds, fitting_seconds=result.fitting_seconds)
+    if require is not None:
+        from navtool.io.certificate_file import certificate_json
+
+        doc = certificate_json(result.certificate, plan_file=output or "<memory>",
+                               plan_sha256=out.sha256, plan=out.data)
+        doc["selection"] = result.selection_json(confidence, rounds)
+        out.certificate = Certificate(doc)
+        out.requirement = {"required": require, "confidence": confidence,
+                           "decision": result.decision,
+                           "rounds": [r.to_json() for r in result.rounds],
+                           "infeasible": result.infeasible,
+                           "best_lower_bound": result.best_lower_bound}
+    return out
 
 
 def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
@@ -499,11 +554,13 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
     """
     from navtool.core.certification import certify as run_certify
     from navtool.core.closed_loop import closed_loop_table
+    from navtool.core.simulate import default_dt, default_time_cap
     from navtool.io.certificate_file import (
         certificate_json,
         read_resume_state,
         write_certificate,
     )
+    from navtool.io.limits import check_simulation_step
 
     p = _as_plan(plan)
     _model, rate, legs = p.placed_legs(tables)
@@ -515,6 +572,9 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
         opts = state.options
         seed, confidence, require = opts["seed"], opts["confidence"], opts["required"]
         dt, composable = opts["dt"], opts["composable"]
+    # a run that could not finish (tiny step, 10²³ steps) is refused in one line
+    check_simulation_step(dt if dt is not None else default_dt(legs, rate),
+                          [default_time_cap(leg) for leg in legs], file=str(plan_file))
     closed = None
     grid_seconds = [0.0]
     if grid:

@@ -21,13 +21,13 @@ from pathlib import Path
 import click
 
 from navtool.exec import ENGINES, SCHEDULER_ENV
+from navtool.io.outputs import IMAGE_SUFFIXES
 
 __all__ = ["json_option", "tables_option", "plot_option", "PLOT_SUFFIXES",
            "engine_options", "open_cli_engine"]
 
-#: Picture formats matplotlib's Agg backend writes.
-PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff",
-                 ".webp")
+#: Picture formats matplotlib's Agg backend writes (one list: navtool.io.outputs).
+PLOT_SUFFIXES = IMAGE_SUFFIXES
 
 
 def _plot_path(ctx, param, value: Path | None) -> Path | None:

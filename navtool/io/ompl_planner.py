@@ -29,12 +29,22 @@ How OMPL is driven (facts in docs/mission-format.md, "Planners"):
   itself: start and goal joined by exact free segments to their k_PRM* nearest roadmap
   vertices, shortest path by Dijkstra (scipy).
 
-Not done: planning in a Dubins state space. ``turning_radius`` is recorded on the
-result, but paths are polylines in position space.
+The car (``space_kind="dubins"``): OMPL's ``DubinsStateSpace`` with the turning radius
+v/ω_max, *forward only* (the asymmetric space: its symmetric variant drives curves
+backwards, and RRT*, RRTConnect and the other bidirectional or rewiring planners
+assume symmetry, so the Dubins route is grown by RRT, whatever ``planner`` says), from
+the start *with its heading*; the goal is a
+``GoalStates`` of the goal position with 16 headings (the goal set holds every heading).
+Motions along Dubins curves are checked at arc-length spacing h against the free space
+at clearance c + h (so the curve is free at c, as for segments); the solution is
+simplified, then sampled every h_s (≤ h) into a polyline of positions with their
+headings (:attr:`PlannedPath.headings`), every chord of which is checked with
+``space.segment_free`` like any path.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import weakref
@@ -57,6 +67,8 @@ _WIDER: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 #: FMT* draws iterations // _FMT_DIVISOR samples (its sampling also uses iterations).
 _FMT_DIVISOR = 4
+
+log = logging.getLogger(__name__)
 
 _FACTORIES = {
     "rrtconnect": og.RRTConnect,
@@ -90,6 +102,12 @@ class PlannedPath:
         Euclidean length of the polyline.
     turning_radius
         The turning radius passed in (recorded only; see the module docstring).
+    timed_out
+        The time limit stopped a run before its iteration budget (not repeatable).
+    headings
+        Dubins paths: the heading at every waypoint ``(K,)``; else None.
+    space_kind
+        ``"position"`` or ``"dubins"``.
     """
 
     waypoints: np.ndarray
@@ -98,6 +116,9 @@ class PlannedPath:
     seconds: float
     length: float
     turning_radius: float | None = None
+    timed_out: bool = False
+    headings: np.ndarray | None = None
+    space_kind: str = "position"
 
 
 def available_planners() -> list[str]:
@@ -106,15 +127,26 @@ def available_planners() -> list[str]:
 
 
 class _Budget:
-    """Termination condition true after ``limit`` evaluations (one per iteration)."""
+    """Termination condition: ``limit`` evaluations (one per iteration), or a deadline.
 
-    def __init__(self, limit: int):
+    True after ``limit`` evaluations, or once ``seconds`` of wall clock have passed
+    (then ``timed_out`` is set).
+    """
+
+    def __init__(self, limit: int, seconds: float = math.inf):
         self.limit = int(limit)
         self.count = 0
+        self.deadline = time.perf_counter() + float(seconds)
+        self.timed_out = False
 
     def __call__(self) -> bool:
         self.count += 1
-        return self.count > self.limit
+        if self.count > self.limit:
+            return True
+        if self.count % 64 == 0 and time.perf_counter() > self.deadline:
+            self.timed_out = True
+            return True
+        return False
 
 
 class _ExactMotion(ob.MotionValidator):
@@ -151,7 +183,7 @@ def _motion_space(space, start: np.ndarray, goal: np.ndarray, extent: float):
     (extent/400 when c = 0). Returns ``(None, h)`` (use the exact, slower segment test)
     for a 1-D space, an unknown space type, or when start or goal is not free at c + h.
     """
-    from navtool.core.geometry import FreeSpace2D, FreeSpace3D
+    from navtool.core.free_space import FreeSpace2D, FreeSpace3D
 
     c = float(getattr(space, "clearance", 0.0) or 0.0)
     h = min(c / 2, extent / 400) if c > 0 else extent / 400
@@ -162,7 +194,7 @@ def _motion_space(space, start: np.ndarray, goal: np.ndarray, extent: float):
     wider = cache.get(h)
     if wider is None:
         if isinstance(space, FreeSpace2D):
-            wider = FreeSpace2D(space.bounds, space.circles, space.polygons, c + h)
+            wider = space.with_clearance(c + h)
         else:
             wider = FreeSpace3D(space.lo, space.hi, space.spheres, space.boxes, c + h)
         cache[h] = wider
@@ -177,13 +209,15 @@ def _fmt(p: np.ndarray) -> str:
 
 def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
               goal_tolerance: float, turning_radius: float | None = None,
-              max_segment: float | None = None) -> PlannedPath:
+              max_segment: float | None = None, time_limit: float = math.inf,
+              fallback: str | None = "rrtconnect", space_kind: str = "position",
+              start_heading: float = 0.0) -> PlannedPath:
     """Plan a collision-free polyline from ``start`` to ``goal`` with OMPL.
 
     Parameters
     ----------
     space
-        A free space (:mod:`navtool.core.geometry`): ``dim``, ``is_free``,
+        A free space (:mod:`navtool.core.free_space`): ``dim``, ``is_free``,
         ``segment_free``, ``bounding_box`` and a single-point test.
     start, goal
         Positions ``(d,)``; both must be free.
@@ -201,6 +235,18 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
         Recorded on the result; planning stays in position space.
     max_segment
         If given, segments longer than this are cut into equal pieces.
+    time_limit
+        Wall-clock seconds per planner run, beside the iteration budget (whichever comes
+        first). A run stopped by the clock is not repeatable; ``timed_out`` on the result
+        says so.
+    fallback
+        A planner tried (same budget, same seed) when ``planner`` finds no path, e.g.
+        RRT* in a maze; RRTConnect finds a first path fast and the simplifier shortens
+        it. ``None``: no fallback.
+    space_kind
+        ``"position"`` (R^d) or ``"dubins"`` (2-D, needs ``turning_radius``; module notes).
+    start_heading
+        Dubins: the heading at the start (radians).
 
     Returns
     -------
@@ -228,13 +274,31 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
     for what, p in (("start", start), ("goal", goal)):
         if not bool(space.is_free(p[None])[0]):
             raise ValueError(f"{what} {_fmt(p)} is not free")
+    if space_kind not in ("position", "dubins"):
+        raise ValueError("space_kind must be 'position' or 'dubins'")
+    if space_kind == "dubins":
+        if d != 2 or not (turning_radius and turning_radius > 0):
+            raise ValueError("a Dubins path needs a 2-D space and a turning radius > 0")
+        return _plan_dubins(space, start, goal, name, int(iterations), int(seed),
+                            float(turning_radius), float(start_heading), time_limit,
+                            fallback)
     t0 = time.perf_counter()
     if np.array_equal(start, goal):
         waypoints = np.vstack([start, goal])
         budget_used = 0
     else:
-        waypoints, budget_used = _solve(space, d, start, goal, name, int(iterations),
-                                        int(seed), float(goal_tolerance))
+        try:
+            waypoints, budget_used, timed = _solve(space, d, start, goal, name,
+                                                   int(iterations), int(seed),
+                                                   float(goal_tolerance), time_limit)
+        except PlanningError:
+            if fallback is None or fallback == name:
+                raise
+            log.info("%s found no path; trying %s", name, fallback)
+            waypoints, budget_used, timed = _solve(space, d, start, goal, fallback,
+                                                   int(iterations), int(seed),
+                                                   float(goal_tolerance), time_limit)
+            name = fallback
     if not np.array_equal(waypoints[-1], goal):
         if space.segment_free(waypoints[-1], goal):
             waypoints = np.vstack([waypoints, goal])
@@ -250,7 +314,8 @@ def plan_path(space, start, goal, *, planner: str, iterations: int, seed: int,
     length = float(np.sum(np.linalg.norm(np.diff(waypoints, axis=0), axis=1)))
     return PlannedPath(waypoints=waypoints, planner=name, iterations_used=budget_used,
                        seconds=time.perf_counter() - t0, length=length,
-                       turning_radius=turning_radius)
+                       turning_radius=turning_radius,
+                       timed_out=bool(not np.array_equal(start, goal) and timed))
 
 
 def _dedupe(w: np.ndarray) -> np.ndarray:
@@ -278,29 +343,34 @@ def _states(path, d: int) -> np.ndarray:
 
 
 def _solve(space, d: int, start: np.ndarray, goal: np.ndarray, name: str, iterations: int,
-           seed: int, goal_tolerance: float) -> tuple[np.ndarray, int]:
+           seed: int, goal_tolerance: float, time_limit: float = math.inf
+           ) -> tuple[np.ndarray, int, bool]:
     """Plan with the fast (widened) motion check; if that fails, again with the exact one.
 
     The retry makes a passage narrower than 2(c + h) but wider than 2c reachable; it
     costs a second budget only when the first attempt found nothing.
     """
-    waypoints, used, fast = _solve_once(space, d, start, goal, name, iterations, seed,
-                                        goal_tolerance, exact=False)
+    waypoints, used, fast, timed = _solve_once(space, d, start, goal, name, iterations, seed,
+                                               goal_tolerance, False, time_limit)
     if waypoints is None and fast:
-        waypoints, used, _ = _solve_once(space, d, start, goal, name, iterations, seed,
-                                         goal_tolerance, exact=True)
+        waypoints, used, _, timed2 = _solve_once(space, d, start, goal, name, iterations,
+                                                 seed, goal_tolerance, True, time_limit)
+        timed = timed or timed2
     if waypoints is None:
         raise PlanningError(f"no path from {_fmt(start)} to {_fmt(goal)} within "
-                            f"{iterations} iterations of {name}; try more iterations or "
-                            "another planner")
+                            f"{iterations} iterations of {name}"
+                            + (f" (stopped by planner.time_limit = {time_limit:g} s)"
+                               if timed else "")
+                            + "; try more iterations or another planner")
     waypoints[0] = start
-    return waypoints, used
+    return waypoints, used, timed
 
 
 def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
-                iterations: int, seed: int, goal_tolerance: float, exact: bool
-                ) -> tuple[np.ndarray | None, int, bool]:
-    """One OMPL run; returns (waypoints or None, iterations used, fast check used)."""
+                iterations: int, seed: int, goal_tolerance: float, exact: bool,
+                time_limit: float = math.inf
+                ) -> tuple[np.ndarray | None, int, bool, bool]:
+    """One OMPL run: (waypoints or None, iterations used, fast check used, timed out)."""
     ou.RNG.setSeed(seed)
     lo, hi = (np.asarray(v, dtype=float).ravel() for v in space.bounding_box())
     extent = float(np.max(hi - lo))
@@ -325,7 +395,7 @@ def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
         s[k] = float(start[k])
         g[k] = float(goal[k])
     ss.setStartAndGoalStates(s, g, max(goal_tolerance, 1e-9 * extent))
-    budget = _Budget(iterations)
+    budget = _Budget(iterations, time_limit)
     try:
         if name == "prmstar":
             waypoints = _prmstar(ss, si, space, d, start, goal, budget)
@@ -342,7 +412,91 @@ def _solve_once(space, d: int, start: np.ndarray, goal: np.ndarray, name: str,
                 waypoints = _states(path, d)
     finally:
         ss.setStateValidityChecker(ob.AllValidStateValidityChecker(si))
-    return waypoints, min(budget.count, iterations), check_space is not None
+    return (waypoints, min(budget.count, iterations), check_space is not None,
+            budget.timed_out)
+
+
+def _plan_dubins(space, start, goal, name, iterations, seed, radius, heading, time_limit,
+                 fallback) -> PlannedPath:
+    """A Dubins path (module notes), sampled into positions and headings."""
+    t0 = time.perf_counter()
+    lo, hi = (np.asarray(v, dtype=float).ravel() for v in space.bounding_box())
+    extent = float(np.max(hi - lo))
+    c = float(getattr(space, "clearance", 0.0) or 0.0)
+    h = min(c / 2, extent / 400, radius / 4) if c > 0 else min(extent / 400, radius / 4)
+    check = space.with_clearance(c + h) if hasattr(space, "with_clearance") else space
+    if not bool(np.all(check.is_free(np.vstack([start, goal])))):
+        check, h = space, min(extent / 400, radius / 4)  # no widening room: plain checks
+    names = ["rrt"]  # forward-only curves: an asymmetric space (module notes)
+    last = None
+    for attempt in names:
+        out = _dubins_once(check, start, goal, attempt, iterations, seed, radius, heading,
+                           time_limit, h, extent)
+        if out is not None:
+            states, used, timed = out
+            break
+        last = attempt
+    else:
+        raise PlanningError(f"no Dubins path (turning radius {radius:.3g}) from "
+                            f"{_fmt(start)} to {_fmt(goal)} within {iterations} iterations "
+                            f"of {last}; try more iterations or another planner")
+    pts = states[:, :2]
+    pts[0], pts[-1] = start, goal
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        if not space.segment_free(a, b):
+            raise PlanningError(f"internal: chord {_fmt(a)}-{_fmt(b)} of the Dubins path "
+                                "is not free")
+    length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    return PlannedPath(waypoints=pts, planner="rrt (dubins)", iterations_used=used,
+                       seconds=time.perf_counter() - t0, length=length,
+                       turning_radius=radius, timed_out=timed, headings=states[:, 2].copy(),
+                       space_kind="dubins")
+
+
+def _dubins_once(check, start, goal, name, iterations, seed, radius, heading, time_limit,
+                 h, extent):
+    ou.RNG.setSeed(seed)
+    lo, hi = (np.asarray(v, dtype=float).ravel() for v in check.bounding_box())
+    state_space = ob.DubinsStateSpace(radius, False)
+    bounds = ob.RealVectorBounds(2)
+    for k in range(2):
+        bounds.setLow(k, float(lo[k]))
+        bounds.setHigh(k, float(hi[k]))
+    state_space.setBounds(bounds)
+    ss = og.SimpleSetup(state_space)
+    fn = check.point_checker() if hasattr(check, "point_checker") else check.is_free_point
+    ss.setStateValidityChecker(lambda st: bool(fn(st.getX(), st.getY())))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(h / max(state_space.getMaximumExtent(), extent))
+    s0 = state_space.allocState()
+    s0.setXY(float(start[0]), float(start[1]))
+    s0.setYaw(float(heading))
+    ss.setStartState(s0)
+    goals = ob.GoalStates(si)
+    for k in range(16):
+        g = state_space.allocState()
+        g.setXY(float(goal[0]), float(goal[1]))
+        g.setYaw(2.0 * math.pi * k / 16)
+        goals.addState(g)
+    goals.setThreshold(1e-9 * extent)
+    ss.setGoal(goals)
+    budget = _Budget(iterations, time_limit)
+    try:
+        pl = og.RRT(si) if name == "rrt" else _FACTORIES[name](si)
+        if name == "rrt":
+            pl.setGoalBias(0.1)
+        ss.setPlanner(pl)
+        ss.solve(ob.PlannerTerminationCondition(budget))
+        if not ss.haveExactSolutionPath():
+            return None
+        path = ss.getSolutionPath()
+        og.PathSimplifier(si).simplifyMax(path)
+        n = max(2, int(math.ceil(path.length() / h)) + 1)
+        path.interpolate(n)
+        states = np.array([[st.getX(), st.getY(), st.getYaw()] for st in path.getStates()])
+    finally:
+        ss.setStateValidityChecker(ob.AllValidStateValidityChecker(si))
+    return states, min(budget.count, iterations), budget.timed_out
 
 
 def _prmstar(ss, si, space, d: int, start: np.ndarray, goal: np.ndarray, budget: _Budget
