@@ -23,7 +23,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from navtool.exec import Engine
 
 __all__ = [
     "Mission",
@@ -487,7 +490,8 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
             grid_cells: int = 128, composable: bool = True,
             resume: PathLike | None = None, checkpoint: PathLike | None = None,
             output: PathLike | None = None, timings: bool = False, tables: PathLike | None = None,
-            progress: Callable[[int, int], None] | None = None) -> Certificate:
+            progress: Callable[[int, int], None] | None = None,
+            engine: Engine | None = None) -> Certificate:
     """Certify a plan by closed-loop Monte Carlo under the bounded inputs.
 
     Parameters
@@ -504,7 +508,8 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
         Required end-to-end success: PASS/FAIL from the anytime-valid confidence
         sequence, stopping at the first block that decides.
     workers
-        Simulation threads (the result does not depend on it).
+        Simulation threads of the default in-process engine (the result does not depend
+        on it).
     dt
         Euler–Maruyama step in seconds (default: from Σ, the domains and the rate).
     grid, grid_cells
@@ -528,6 +533,11 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
         Catalog folder.
     progress
         ``callable(done, total)`` in paths.
+    engine
+        Where the paths run (:func:`navtool.exec.open_engine`: a Dask LocalCluster or
+        scheduler, or threads); default: this process on ``workers`` threads. Open it
+        once and pass it to every call (``plan --require`` certifies in a loop); the
+        certificate is the same bytes on any engine.
 
     Returns
     -------
@@ -575,13 +585,18 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
             finally:
                 grid_seconds[0] += time.perf_counter() - t0
 
+    if engine is None:
+        from navtool.exec import ThreadEngine
+
+        engine = ThreadEngine(workers)
+    runner = engine.runner(legs, p.to_json().encode("utf-8"), tables)
     t_start = time.perf_counter()
     try:
         cert = run_certify(legs, p.data["start"], control_rate=rate, paths=paths,
                            seed=seed, confidence=confidence, require=require,
-                           workers=workers, closed_loop_grid=closed, dt=dt,
-                           composable=composable, resume=state,
-                           window=max(2, workers or 2), progress=progress)
+                           runner=runner, closed_loop_grid=closed, dt=dt,
+                           composable=composable, resume=state, progress=progress,
+                           **engine.certify_options(len(legs)))
     except BaseException as exc:  # noqa: B036 — keep the finished blocks, then re-raise
         partial = getattr(exc, "partial_certificate", None)
         if partial is None or checkpoint is None:
@@ -593,8 +608,8 @@ def certify(plan: Plan | PathLike, *, paths: int = 4000, seed: int = 1,
         exc.partial_paths = partial.paths
         raise
     seconds = time.perf_counter() - t_start
-    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0]}
-              if timings else None)
+    timing = ({"total_seconds": seconds, "grid_seconds": grid_seconds[0],
+               "engine": engine.describe()} if timings else None)
     doc = certificate_json(cert, plan_file=plan_file, plan_sha256=sha, plan=p.data,
                            timings=timing)
     return Certificate(doc)

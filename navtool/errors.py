@@ -18,6 +18,7 @@ __all__ = [
     "SolverError",
     "TableError",
     "LimitError",
+    "EngineError",
     "Interrupted",
 ]
 
@@ -78,6 +79,10 @@ class LimitError(InputError):
     Too many obstacles, map cells, digits, nesting levels or bytes, or a workspace too
     large for its clearance; the message names the limit and the flag that raises it.
     """
+
+
+class EngineError(NavtoolError, RuntimeError):
+    """The execution engine failed: a scheduler cannot be reached, workers are gone."""
 
 
 class Interrupted(BaseException):

@@ -22,7 +22,14 @@ from navtool.cli.common import (
     quiet,
     safe_text,
 )
-from navtool.cli.options import json_option, plot_option, tables_option
+from navtool.cli.options import (
+    engine_options,
+    json_option,
+    open_cli_engine,
+    plot_option,
+    tables_option,
+)
+from navtool.errors import NavtoolError
 from navtool.io.limits import DT_RANGE
 
 __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
@@ -65,7 +72,9 @@ def _step(ctx, param, value):
 @click.option("--confidence", type=float, default=0.95, show_default=True,
               callback=_probability, help="Confidence of every bound and of the verdict.")
 @click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
-              help="Threads for the simulation (results do not depend on it).")
+              help="Threads (--engine threads) or worker processes of the local Dask "
+                   "cluster; default: the cores. Results do not depend on it.")
+@engine_options
 @click.option("--dt", type=float, default=None, callback=_step,
               help="Euler–Maruyama step [s] (default: from Σ, the domains and the rate).")
 @click.option("--grid/--no-grid", default=True, show_default=True,
@@ -84,8 +93,13 @@ def _step(ctx, param, value):
 def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path | None,
             require: float | None, confidence: float, workers: int | None, dt: float | None,
             grid: bool, grid_cells: int, composable: bool, resume: Path | None,
-            timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None) -> None:
-    """Certify PLAN (plan.json) by simulating the bounded-input closed loop."""
+            timings: bool, plot: Path | None, as_json: bool, tables_dir: Path | None,
+            engine: str, scheduler: str | None) -> None:
+    """Certify PLAN (plan.json) by simulating the bounded-input closed loop.
+
+    The paths run on an engine (--engine, --scheduler; docs/distributed.md): the
+    certificate is the same bytes on any of them.
+    """
     import navtool
     from navtool.api import resume_settings
     from navtool.io.certificate_file import checkpoint_path
@@ -113,12 +127,14 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
     show = not quiet() and not as_json
     cp = checkpoint_path(out)
     try:
-        with progress_bar("sampling paths", paths, enabled=show) as update:
+        with open_cli_engine(ctx, engine, scheduler, workers) as eng, \
+                progress_bar(f"sampling paths · {eng.describe()}", paths,
+                             enabled=show) as update:
             cert = navtool.certify(the_plan, paths=paths, seed=seed, confidence=confidence,
                                    require=require, workers=workers, dt=dt, grid=grid,
                                    grid_cells=grid_cells, composable=composable,
                                    resume=resume, checkpoint=cp, output=out,
-                                   timings=timings, tables=tables_dir,
+                                   timings=timings, tables=tables_dir, engine=eng,
                                    progress=lambda done, total: update(done, total))
     except BaseException as exc:  # noqa: B036 — say where the finished blocks are
         if getattr(exc, "checkpoint", None) is None:
@@ -127,6 +143,10 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
                 f"with `navtool certify {plan} --resume {exc.checkpoint}`")
         if hasattr(exc, "exit_code"):
             exc.note = note
+            raise
+        if isinstance(exc, NavtoolError):  # e.g. the Dask cluster failed mid-run
+            raise click.ClickException(f"{exc}; {note}") from None
+        if not isinstance(exc, KeyboardInterrupt):
             raise
         click.echo(f"navtool: interrupted; {note}", err=True)
         sys.exit(130)
