@@ -71,9 +71,11 @@ from dataclasses import dataclass, replace
 
 from navtool.core.models import DubinsCar, SingleIntegrator, car_kappa
 from navtool.core.tables import CanonicalLeg
+from navtool.core.time_cost import canonical_mu
 
 __all__ = ["LawSpec", "default_margin", "hold_bound", "effective_bound", "margin_leg",
-           "max_margin", "law_cells", "with_wall_push", "wall_push", "WALL_PUSH_FACTOR"]
+           "max_margin", "law_cells", "with_wall_push", "wall_push", "WALL_PUSH_FACTOR",
+           "time_cost_resolution"]
 
 #: The law's margin may take at most this share of the smallest world semi-axis.
 MAX_MARGIN_SHARE = 0.5
@@ -86,6 +88,12 @@ CAR_LAW_CELLS = 128
 #: The law's field at grid nodes outside D^δ is this many times the magnitude that
 #: saturates the input (:func:`wall_push`).
 WALL_PUSH_FACTOR = 4.0
+#: A time-cost law table aims at √μ·h ≤ this (ψ falls by at most e^{-1} per cell) ...
+TIME_COST_RATE_CELL = 1.0
+#: ... with up to these extra cell counts per dimension (2-D: 384 and 512; 3-D: none) ...
+TIME_COST_CELLS = {2: (384, 512), 3: ()}
+#: ... and a plan is refused when even the finest reaches only √μ·h > this.
+TIME_COST_MAX_RATE_CELL = 2.5
 
 
 @dataclass(frozen=True)
@@ -100,11 +108,15 @@ class LawSpec:
         B_T, the hold cap on the input norm (``inf``: none).
     rule
         How δ was chosen (e.g. ``"2 sigma sqrt(T) + 2 sigma^2/B_eff"``, ``"mission"``).
+    time_cost
+        q ≥ 0, the cost per second of the time-aware law (:mod:`navtool.core.time_cost`):
+        every leg's law table solves ψ at its own μ = 2qℓ_δ²/σ². 0: the paper's cost.
     """
 
     margin: float
     input_cap: float
     rule: str
+    time_cost: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.margin) and self.margin >= 0.0):
@@ -112,18 +124,25 @@ class LawSpec:
                              f"{self.margin}")
         if not self.input_cap > 0:
             raise ValueError("the law's input cap must be > 0")
+        if not (math.isfinite(self.time_cost) and self.time_cost >= 0.0):
+            raise ValueError(f"the law's time cost must be a finite number >= 0, got "
+                             f"{self.time_cost}")
 
     @property
     def is_paper_law(self) -> bool:
-        """δ = 0 and no cap: the paper's law."""
-        return self.margin == 0.0 and not math.isfinite(self.input_cap)
+        """δ = 0, no cap and no time cost: the paper's law."""
+        return self.margin == 0.0 and not math.isfinite(self.input_cap) \
+            and self.time_cost == 0.0
 
     def to_json(self) -> dict:
-        """JSON-ready form."""
-        return {"kind": "optimal law of the margin-shrunk domain, input capped",
-                "margin": self.margin,
-                "input_cap": self.input_cap if math.isfinite(self.input_cap) else None,
-                "rule": self.rule}
+        """JSON-ready form (``time_cost`` only when q > 0: q = 0 plans keep their bytes)."""
+        out = {"kind": "optimal law of the margin-shrunk domain, input capped",
+               "margin": self.margin,
+               "input_cap": self.input_cap if math.isfinite(self.input_cap) else None,
+               "rule": self.rule}
+        if self.time_cost > 0:
+            out["time_cost"] = self.time_cost
+        return out
 
 
 def hold_bound(model: SingleIntegrator | DubinsCar, control_rate: float) -> float:
@@ -174,18 +193,32 @@ def law_cells(leg: CanonicalLeg, scale: float, sigma: float, bound: float) -> in
     leg 8) cost 4 % more than a 512-cell table without the push there. The smallest of
     :data:`LAW_CELLS` with h ≤ 8σ²/B_eff, at most 256 (1-D: 256; 3-D: at most 64);
     ``bound`` is B_eff (``inf``: the coarsest).
+
+    A time-cost leg (μ > 0) also resolves ψ's decay length 1/√μ (σ²/v in world units):
+    √μ h ≤ :data:`TIME_COST_RATE_CELL`, with up to :data:`TIME_COST_CELLS` cells
+    (1-D: up to 4096); :func:`time_cost_resolution` says what the chosen grid reaches.
     """
     if leg.model == "dubins":
         return CAR_LAW_CELLS
+    need_mu = 2.0 * math.sqrt(leg.mu) / TIME_COST_RATE_CELL
     if leg.dim == 1:
-        return 256
+        cells = 256
+        while cells < need_mu and cells < 4096:
+            cells *= 2
+        return cells
     target = 8.0 * sigma**2 / bound if math.isfinite(bound) else math.inf
-    need = 2.0 * scale / max(target, 1e-300)
-    top = 64 if leg.dim == 3 else LAW_CELLS[-1]
-    for c in LAW_CELLS:
+    need = max(2.0 * scale / max(target, 1e-300), need_mu if leg.mu > 0 else 0.0)
+    ladder = LAW_CELLS + (TIME_COST_CELLS.get(leg.dim, ()) if leg.mu > 0 else ())
+    top = 64 if leg.dim == 3 else ladder[-1]
+    for c in ladder:
         if c >= need or c >= top:
             return c
     return top
+
+
+def time_cost_resolution(leg: CanonicalLeg, cells: int) -> float:
+    """√μ·h of a time-cost law table (h = 2/cells): its decay per cell (0 for μ = 0)."""
+    return math.sqrt(leg.mu) * 2.0 / cells
 
 
 def max_margin(leg: CanonicalLeg, scale: float) -> float:
@@ -200,8 +233,8 @@ def max_margin(leg: CanonicalLeg, scale: float) -> float:
     return scale * max(0.0, min(MAX_MARGIN_SHARE * a_min, MAX_GOAL_GAP_SHARE * along))
 
 
-def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None
-               ) -> tuple[CanonicalLeg, float]:
+def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None,
+               time_cost: float = 0.0) -> tuple[CanonicalLeg, float]:
     r"""The canonical leg of D^δ and the lookup scale λ.
 
     With δ' = δ/ℓ, D^δ has semi-axes a_k − δ' in D's canonical frame; in its own
@@ -211,7 +244,8 @@ def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None
               g'_0 = \frac{g_0}{1 - \delta'}, \quad \varepsilon' = \frac{\varepsilon}{1-\delta'},
 
     placed at scale ℓ_δ = ℓ(1 − δ'), so λ = 1/(1 − δ'). The car's leg gets its own
-    κ = v/(σ²ℓ_δ) when ``model`` is given.
+    κ = v/(σ²ℓ_δ) when ``model`` is given; with a time cost q > 0 (``model`` needed)
+    the integrator's leg gets μ = 2qℓ_δ²/σ² (:mod:`navtool.core.time_cost`).
 
     Raises
     ------
@@ -220,6 +254,13 @@ def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None
     """
     if margin < 0 or not math.isfinite(margin):
         raise ValueError(f"margin must be a finite number >= 0, got {margin}")
+    if time_cost > 0:
+        if model is None:
+            raise ValueError("a time cost needs the model for its mu")
+        if leg.model == "dubins":
+            raise ValueError("the time cost is not available for the car yet")
+        shrunk, lam = margin_leg(leg, scale, margin, model)
+        return replace(shrunk, mu=canonical_mu(time_cost, scale / lam, model.sigma)), lam
     if margin == 0.0:
         return leg, 1.0
     if margin > max_margin(leg, scale) * (1 + 1e-12):

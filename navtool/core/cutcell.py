@@ -19,7 +19,7 @@ between two nodes outside G can still clip the ball, and the ∂G test catches t
 
 :func:`assemble` builds the generator of the Markov chain approximation of
 ½Δu + β·∇u = 0 (paper eq. 7 with b = 0, G = I and, for the closed loop, the drift β),
-multiplied by 2:
+multiplied by 2 (with the time cost of :mod:`navtool.core.time_cost`, −μu_0 is added):
 
 .. math::
 
@@ -177,8 +177,8 @@ def build_geometry(semi_axes, exponent: float, goal_center, goal_radius: float,
     return CutCellGeometry(grid, coords, inside, goal, unknown, arm, cut, arm_value, index)
 
 
-def assemble(geom: CutCellGeometry, drift: np.ndarray | None = None
-             ) -> tuple[sp.csr_matrix, np.ndarray]:
+def assemble(geom: CutCellGeometry, drift: np.ndarray | None = None,
+             screening: float = 0.0) -> tuple[sp.csr_matrix, np.ndarray]:
     """Matrix A and right-hand side b of the monotone scheme (module docstring).
 
     The system is scaled by h_min²/2 (entries of order one); a uniform scale does not
@@ -190,6 +190,10 @@ def assemble(geom: CutCellGeometry, drift: np.ndarray | None = None
         Node classes and arms.
     drift
         Canonical drift β at the nodes, shape ``(d, *grid.shape)``, or None (Laplace).
+    screening
+        μ ≥ 0: the scheme of ½Δu + β·∇u − ½μu = 0 (the time cost of
+        :mod:`navtool.core.time_cost`; the killed chain): μ is added to the (doubled)
+        diagonal, which keeps the M-matrix and makes every row sum > 0.
 
     Returns
     -------
@@ -224,6 +228,8 @@ def assemble(geom: CutCellGeometry, drift: np.ndarray | None = None
             rows.append(rows_idx[keep])
             cols.append(nb[keep])
             vals.append(-coef[keep])
+    if screening > 0:
+        diag += float(screening) * scale
     rows.append(rows_idx)
     cols.append(rows_idx)
     vals.append(diag)

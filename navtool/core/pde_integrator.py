@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -68,6 +69,7 @@ from scipy.ndimage import distance_transform_edt
 from navtool.core.cutcell import CutCellGeometry, assemble, build_geometry, gradient
 from navtool.core.grid import UniformGrid, interpolate
 from navtool.core.tables import CanonicalLeg, Table
+from navtool.core.time_cost import discrete_rate, goal_distance
 from navtool.errors import InputError, SolverError
 
 __all__ = ["solve_integrator", "solve_system", "grid_cells", "DIRECT_LIMIT", "SCHEME"]
@@ -88,6 +90,8 @@ AMG_OPTIONS = {
 }
 
 SCHEME = "shortley-weller cut cells, central diffusion, upwind drift (monotone M-matrix)"
+#: What a time-cost table (μ > 0) stores as g (:mod:`navtool.core.time_cost`).
+VALUE_SCALING = "g = psi * exp(value_rate * max(0, |y - goal_center| - goal_radius))"
 
 Drift = Callable[[np.ndarray], np.ndarray] | np.ndarray | None
 
@@ -288,24 +292,118 @@ def _control(geom: CutCellGeometry, g: np.ndarray) -> np.ndarray:
     return capped(_extend(capped(ctrl), known))
 
 
+@dataclass(frozen=True, eq=False)
+class _Solved:
+    """One grid's solution: g (φ for μ > 0), log ψ at the nodes, solver facts."""
+
+    geom: CutCellGeometry
+    g: np.ndarray
+    log_psi: np.ndarray | None
+    rate: float
+    name: str
+    iterations: int
+    residual: float
+    violation: float
+    value_excess: float
+
+    def psi(self) -> np.ndarray:
+        """ψ at the nodes (g itself for μ = 0; underflows to 0 far from the goal)."""
+        if self.log_psi is None:
+            return self.g
+        return np.exp(self.log_psi)
+
+
+def _goal_distance_nodes(geom: CutCellGeometry, leg: CanonicalLeg) -> np.ndarray:
+    pts = np.stack([c.ravel() for c in geom.coords], axis=1)
+    return goal_distance(leg.goal_center, leg.goal_radius, pts).reshape(geom.grid.shape)
+
+
+def _log_control(geom: CutCellGeometry, log_psi: np.ndarray) -> np.ndarray:
+    r"""∇log ψ at the nodes from log ψ itself (time-cost tables), extended as :func:`_control`.
+
+    ψ decays like e^{−√μ d}, up to e^{−2} per cell on the legs navtool solves; the
+    three-point formula on ψ divided by ψ₀ then overstates the rate (by
+    √(1 + (ρh)²/4), 35 % at ρh = 1.8). Along an axis whose two arms end at nodes or on
+    ∂G the three-point formula is applied to log ψ (exact for e^{−ρx}, second order for
+    smooth log ψ). Where an arm ends on ∂D (ψ = 0, log ψ = −∞) it is applied to
+    ψ/ψ₀ = e^{log ψ − log ψ₀}, as for q = 0 (the wall layer's n/d). Capped at
+    :data:`CONTROL_CAP_CELLS`/h and extended past ∂D and into G as :func:`_control`.
+    """
+    d = geom.grid.ndim
+    unk = geom.unknown
+    known = unk & np.isfinite(log_psi)
+    grad = np.zeros((d, *geom.grid.shape))
+    l0 = log_psi[known]
+    with np.errstate(invalid="ignore", over="ignore"):
+        for k in range(d):
+            hm = geom.arm[k, 0][known]
+            hp = geom.arm[k, 1][known]
+            ends = []
+            for side, s in enumerate((-1, 1)):
+                cut = geom.cut[k, side][known]
+                at_cut = np.where(geom.arm_value[k, side][known] > 0, 0.0, -np.inf)
+                ends.append(np.where(cut, at_cut, np.roll(log_psi, -s, axis=k)[known]))
+            lm, lp = ends
+            finite = np.isfinite(lm) & np.isfinite(lp)
+            den = hp * hm * (hp + hm)
+            on_log = (hm * hm * (lp - l0) + hp * hp * (l0 - lm)) / den
+            rm, rp = np.exp(lm - l0), np.exp(lp - l0)  # ψ/ψ₀: 0 on ∂D
+            on_ratio = (hm * hm * (rp - 1.0) + hp * hp * (1.0 - rm)) / den
+            grad[k][known] = np.where(finite, on_log, on_ratio)
+    cap = CONTROL_CAP_CELLS / min(geom.grid.spacing)
+
+    def capped(field: np.ndarray) -> np.ndarray:
+        norm = np.sqrt(np.sum(field * field, axis=0))
+        return field * np.minimum(1.0, cap / np.maximum(norm, 1e-300))
+
+    return capped(_extend(capped(grad), known))
+
+
 def _solve_once(leg: CanonicalLeg, cells: tuple[int, ...], drift: Drift, tol: float,
                 solver: str, source: UniformGrid | None = None,
-                guess: tuple[UniformGrid, np.ndarray] | None = None):
-    """One solve on one grid; ``guess`` = (grid, node values) of a coarser solution."""
+                guess: _Solved | None = None) -> _Solved:
+    """One solve on one grid; ``guess`` a coarser solution (AMG's initial iterate).
+
+    With μ > 0 the unknowns are φ = ψ e^{ρ d_G} (:mod:`navtool.core.time_cost`): the
+    system D A D⁻¹ (Dφ) ... with D = diag(e^{ρ d_G}) is solved, entry (i, j) of A
+    multiplied by e^{ρ(d_i − d_j)} (never formed from the exponentials themselves, which
+    overflow far from the goal).
+    """
     geom = build_geometry(leg.semi_axes, leg.exponent, leg.goal_center, leg.goal_radius, cells)
     if geom.n_unknown == 0:
         raise InputError("the grid has no node in D \\ G; use more cells", field="cells")
     beta = _drift_at_nodes(drift, geom, source)
-    A, b = assemble(geom, beta)
+    A, b = assemble(geom, beta, leg.mu)
+    rate = discrete_rate(leg.mu, geom.grid.spacing)
+    dist = _goal_distance_nodes(geom, leg) if rate > 0 else None
+    if rate > 0:
+        w = rate * dist[geom.unknown]
+        A = A.tocoo()
+        A = sp.csr_matrix((A.data * np.exp(w[A.row] - w[A.col]), (A.row, A.col)),
+                          shape=A.shape)
+        b = np.where(b > 0, b * np.exp(np.minimum(w, 700.0)), 0.0)
     x0 = None
     if guess is not None:  # nested iteration: start AMG from the coarse solution
         pts = np.stack([c[geom.unknown] for c in geom.coords], axis=1)
-        x0 = interpolate(guess[0], guess[1], pts)
+        x0 = interpolate(guess.geom.grid, guess.g, pts)
+        if rate > 0:  # the coarse φ uses the coarse grid's own rate
+            x0 = np.minimum(1.0, x0 * np.exp(np.minimum((rate - guess.rate)
+                                                        * dist[geom.unknown], 50.0)))
     x, name, iters = solve_system(A, b, leg.dim, solver, tol, x0)
     residual = _relative_residual(A, x, b)
     raw = _node_field(geom, x)
-    violation = float(max(0.0, -raw.min(), raw.max() - 1.0))
-    return geom, np.clip(raw, 0.0, 1.0), name, iters, residual, violation
+    violation = float(max(0.0, -raw.min(), 0.0 if rate > 0 else raw.max() - 1.0))
+    log_psi = None
+    excess = 0.0
+    if rate > 0:
+        excess = float(max(0.0, raw.max() - 1.0))
+        log_psi = np.full(geom.grid.shape, -np.inf)
+        log_psi[geom.goal] = 0.0
+        phi = raw[geom.unknown]
+        with np.errstate(divide="ignore"):
+            log_psi[geom.unknown] = np.log(np.maximum(phi, 0.0)) - rate * dist[geom.unknown]
+    return _Solved(geom, np.clip(raw, 0.0, 1.0), log_psi, rate, name, iters, residual,
+                   violation, excess)
 
 
 def _compare(geom: CutCellGeometry, g: np.ndarray, cgeom: CutCellGeometry,
@@ -396,24 +494,23 @@ def solve_integrator(leg: CanonicalLeg, cells: int, *, drift: Drift = None,
                                    leg.goal_radius, per_axis).grid
         source = None if (drift is None or callable(drift)) else fine_grid
         coarse_cells = tuple(max(2, n // 2) for n in per_axis)
-        coarse = _solve_once(leg, coarse_cells, drift, tol, solver, source)[:2]
+        coarse = _solve_once(leg, coarse_cells, drift, tol, solver, source)
     estimate_seconds = time.perf_counter() - start
-    guess = None if coarse is None else (coarse[0].grid, coarse[1])
-    geom, g, name, iters, residual, violation = _solve_once(
-        leg, per_axis, drift, tol, solver, guess=guess)
+    fine = _solve_once(leg, per_axis, drift, tol, solver, guess=coarse)
+    geom, g, name, residual = fine.geom, fine.g, fine.name, fine.residual
     limit = tol if name.startswith("amg") else max(100.0 * tol, 1e-12)
     if not residual <= limit:
         raise SolverError(f"{name} reached relative residual {residual:.3e} > {limit:.1e}")
-    control = _control(geom, g)
+    control = _control(geom, g) if fine.log_psi is None else _log_control(geom, fine.log_psi)
     estimate = None
-    if coarse is not None:
-        estimate = _compare(geom, g, *coarse) / (2.0**order - 1.0)
+    if coarse is not None:  # on ψ itself (the scaled φ of each grid has its own rate)
+        estimate = _compare(geom, fine.psi(), coarse.geom, coarse.psi()) / (2.0**order - 1.0)
     seconds = time.perf_counter() - start
     meta = {
         "scheme": SCHEME,
         "solver": name,
         "residual": residual,
-        "iterations": int(iters),
+        "iterations": int(fine.iterations),
         "cells": int(cells),
         "cells_per_axis": list(per_axis),
         "unknowns": geom.n_unknown,
@@ -422,9 +519,12 @@ def solve_integrator(leg: CanonicalLeg, cells: int, *, drift: Drift = None,
             f"richardson: max|g_h - g_2h|/(2^{order}-1) at the coarse unknown nodes"
             if error_estimate else None
         ),
-        "bounds_violation": violation,
+        "bounds_violation": fine.violation,
         "seconds": seconds,
         "error_estimate_seconds": estimate_seconds,
         "closed_loop": drift is not None,
     }
+    if fine.rate > 0:
+        meta.update({"value_rate": fine.rate, "value_excess": fine.value_excess,
+                     "value_scaling": VALUE_SCALING})
     return Table(leg, geom.grid, g, control, meta)

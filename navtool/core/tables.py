@@ -56,6 +56,10 @@ class CanonicalLeg:
         Radius ε of the goal ball.
     kappa
         Car only: κ = v/(σ² ℓ) in canonical units (canonical speed, unit heading noise).
+    mu
+        Time cost μ ≥ 0 in canonical units (:mod:`navtool.core.time_cost`): the table
+        solves ½Δψ − ½μψ = 0 (integrator, μ = 2qℓ²/σ²) instead of Laplace; 0 (the
+        default, not serialised) is the paper's problem.
     """
 
     model: str
@@ -65,8 +69,11 @@ class CanonicalLeg:
     goal_center: tuple[float, ...]
     goal_radius: float
     kappa: float | None = None
+    mu: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.mu) and self.mu >= 0.0):
+            raise ValueError(f"mu must be a finite number >= 0, got {self.mu}")
         if self.model not in ("single-integrator", "dubins"):
             raise ValueError(f"unknown model {self.model!r}")
         if len(self.semi_axes) != self.dim or len(self.goal_center) != self.dim:
@@ -104,6 +111,8 @@ class CanonicalLeg:
         }
         if self.kappa is not None:
             out["kappa"] = self.kappa
+        if self.mu != 0.0:  # only when set: the paper's legs keep their JSON and hashes
+            out["mu"] = self.mu
         return out
 
     @classmethod
@@ -117,6 +126,7 @@ class CanonicalLeg:
             goal_center=tuple(float(v) for v in data["goal_center"]),
             goal_radius=float(data["goal_radius"]),
             kappa=None if data.get("kappa") is None else float(data["kappa"]),
+            mu=float(data.get("mu", 0.0)),
         )
 
 
@@ -198,6 +208,25 @@ class Table:
         )
         g = np.where(in_goal, 1.0, g)
         return g, vals[:, 1:]
+
+    def value(self, points: np.ndarray) -> np.ndarray:
+        r"""V = −log ψ at canonical states: the unbounded law's expected cost (eq. 5).
+
+        For q = 0, ψ = g. A time-cost table (``leg.mu > 0``) stores the scaled
+        φ = ψ e^{ρ d_G} (:mod:`navtool.core.time_cost`), so
+        V = −log φ + ρ d_G(y) with ρ = ``meta['value_rate']``; ``inf`` outside D.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        g, _ = self.evaluate(pts)
+        with np.errstate(divide="ignore"):
+            v = -np.log(g)
+        rate = float(self.meta.get("value_rate") or 0.0) if self.leg.mu > 0 else 0.0
+        if rate > 0:
+            from navtool.core.time_cost import goal_distance
+
+            v = v + rate * goal_distance(self.leg.goal_center, self.leg.goal_radius,
+                                         pts[:, : self.leg.dim])
+        return v
 
     def grad_log_g(self, points: np.ndarray) -> np.ndarray:
         """Full canonical ∇log g, shape ``(N, state_dim)``.
@@ -293,10 +322,20 @@ class PlacedTable:
         y[:, :d] = y[:, :d] * float(self.law_scale)
         return y
 
+    def law_value(self, q: np.ndarray) -> np.ndarray:
+        """V_δ(λy) = −log ψ_δ(λy) at world states: the law's own expected cost.
+
+        Energy plus q × time of the unbounded law (−log g_δ for q = 0;
+        :meth:`Table.value`).
+        """
+        return self.law.value(self.law_canonical(q))
+
     def law_success(self, q: np.ndarray) -> np.ndarray:
-        """g_δ(λy) at world states: the law's own success function (its cost is −log)."""
-        g, _ = self.law.evaluate(self.law_canonical(q))
-        return g
+        """ψ_δ(λy) = e^{−V_δ} at world states (g_δ for q = 0; its cost is −log)."""
+        if self.law.leg.mu == 0:
+            g, _ = self.law.evaluate(self.law_canonical(q))
+            return g
+        return np.exp(-self.law_value(q))
 
     def law_field(self, y: np.ndarray) -> np.ndarray:
         """The law's canonical control field λ c_δ(λy) at canonical states ``y``, ``(N, m)``."""

@@ -139,11 +139,16 @@ class LawChoice:
     """The ``[law]`` table: the hold-aware law's margin and input cap (navtool.core.control).
 
     ``None`` means "auto" (the documented default rule); ``margin = 0`` with
-    ``input_cap = inf`` is the paper's law.
+    ``input_cap = inf`` is the paper's law. ``time_cost`` is q ≥ 0, the cost per second
+    of the time-aware law (navtool.core.time_cost), given as ``time_cost`` or derived from
+    ``nominal_speed`` v (q = v²/(2σ²), recorded in ``nominal_speed``); 0 is the paper's
+    cost.
     """
 
     margin: float | None = None
     input_cap: float | None = None
+    time_cost: float = 0.0
+    nominal_speed: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -434,7 +439,7 @@ _VEHICLE = {"model", "sigma", "speed", "input_bound", "control_rate"}
 _MISSION = {"start", "goal", "goal_radius", "start_radius"}
 _PLANNER = {"name", "iterations", "seed", "max_leg_cost", "start_margin", "time_limit",
             "space"}
-_LAW = {"margin", "input_cap"}
+_LAW = {"margin", "input_cap", "time_cost", "nominal_speed"}
 
 
 def load_mission(path: str | Path, limits: Limits | None = None, *,
@@ -638,7 +643,8 @@ def load_mission(path: str | Path, limits: Limits | None = None, *,
             return ck.nonnegative(value, f"law.{key}") if key == "margin" \
                 else ck.positive(value, f"law.{key}")
 
-        law = LawChoice(auto_or("margin", False), auto_or("input_cap", True))
+        law = LawChoice(auto_or("margin", False), auto_or("input_cap", True),
+                        *_time_cost(ck, lw, vehicle))
 
     mission = Mission(
         source=path, sha256=hashlib.sha256(raw).hexdigest(), name=name, dim=dim,
@@ -650,6 +656,37 @@ def load_mission(path: str | Path, limits: Limits | None = None, *,
     _check_memory(mission, limits)
     _check_reachable(ck, mission)
     return mission
+
+
+def _time_cost(ck, lw: dict, vehicle) -> tuple[float, float | None]:
+    """(q, nominal speed or None) from ``[law]``: ``time_cost`` or ``nominal_speed``.
+
+    q = v²/(2σ²) (navtool.core.time_cost); the speed must not exceed the vehicle's input
+    bound (the law would sit on its bound). The car's time cost is not available yet.
+    """
+    from navtool.core.time_cost import nominal_speed, time_cost_from_speed
+
+    if "time_cost" in lw and "nominal_speed" in lw:
+        raise ck.fail("law.nominal_speed", "give time_cost or nominal_speed, not both "
+                      "(q = v^2 / (2 sigma^2))")
+    if "time_cost" not in lw and "nominal_speed" not in lw:
+        return 0.0, None
+    key = "law.time_cost" if "time_cost" in lw else "law.nominal_speed"
+    value = ck.nonnegative(lw[key.split(".")[1]], key)
+    if value > 0 and isinstance(vehicle, DubinsCar):
+        raise ck.fail(key, "the time cost is available for the single integrator only "
+                      "(the car's is not implemented yet); remove it")
+    if key == "law.time_cost":
+        q, speed = value, None
+    else:
+        q, speed = time_cost_from_speed(value, vehicle.sigma), value
+    v = nominal_speed(q, vehicle.sigma)
+    if v > vehicle.input_bound:
+        what = f"{v:.4g} m/s" if speed is None else "it"
+        raise ck.fail(key, f"the law would cruise at {what} (sigma sqrt(2 q)), above "
+                      f"vehicle.input_bound = {vehicle.input_bound:g}; expected a "
+                      f"nominal speed <= the input bound")
+    return q, speed
 
 
 def _check_memory(m: Mission, limits: Limits) -> None:

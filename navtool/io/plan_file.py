@@ -372,6 +372,8 @@ def read_plan(path: str | Path) -> dict:
     cap = law.get("input_cap")
     if cap is not None:
         reader.number(law, "input_cap", "law", positive=True)
+    if "time_cost" in law and reader.number(law, "time_cost", "law") < 0:
+        raise reader.fail("law.time_cost", "expected a number >= 0 (cost per second)")
     return data
 
 

@@ -194,8 +194,11 @@ def canonical_leg_from_json(data: Any, fail) -> CanonicalLeg:
     kappa = data.get("kappa")
     if kappa is not None and (not _number(kappa) or kappa <= 0):
         raise fail("kappa", "expected a number > 0")
+    mu = data.get("mu", 0.0)
+    if not _number(mu) or mu < 0:
+        raise fail("mu", "expected a number >= 0 (the time cost 2 q l^2 / sigma^2)")
     unknown = sorted(set(data) - {"model", "dim", "semi_axes", "exponent", "goal_center",
-                                  "goal_radius", "kappa"})
+                                  "goal_radius", "kappa", "mu"})
     if unknown:
         raise fail(quoted(unknown[0], 40), "unknown key")
     try:

@@ -24,12 +24,14 @@ import numpy as np
 
 from navtool import __version__
 from navtool.core.control import (
+    TIME_COST_MAX_RATE_CELL,
     LawSpec,
     default_margin,
     hold_bound,
     law_cells,
     margin_leg,
     max_margin,
+    time_cost_resolution,
     wall_push,
 )
 from navtool.core.models import DubinsCar, car_kappa
@@ -58,14 +60,15 @@ def law_spec(mission) -> LawSpec:
     """The mission's law: ``[law]`` values, or the documented defaults (core/control.py)."""
     model, rate = mission.vehicle, mission.control_rate
     choice = mission.law
+    q = float(choice.time_cost)
     cap = hold_bound(model, rate) if choice.input_cap is None else float(choice.input_cap)
     if choice.margin is not None:
-        return LawSpec(float(choice.margin), cap, "mission file [law] margin")
+        return LawSpec(float(choice.margin), cap, "mission file [law] margin", q)
     if isinstance(model, DubinsCar):
         return LawSpec(default_margin(model, rate), cap,
-                       "car: v / omega_max + v T (one turning radius and one hold)")
+                       "car: v / omega_max + v T (one turning radius and one hold)", q)
     return LawSpec(default_margin(model, rate, cap), cap,
-                   "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)")
+                   "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)", q)
 
 
 def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
@@ -85,13 +88,23 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
     jobs = []
     for k, (leg, tr) in enumerate(placements):
         want = spec.margin if margins is None else float(margins[k])
-        margin = min(want, max_margin(leg, tr.scale))
-        if margin <= 0.0:
+        margin = max(0.0, min(want, max_margin(leg, tr.scale)))
+        if margin <= 0.0 and spec.time_cost == 0.0:
             jobs.append((0.0, None, 1.0, 0, 0.0))
             continue
-        law_leg, lam = margin_leg(leg, tr.scale, margin, model)
+        law_leg, lam = margin_leg(leg, tr.scale, margin, model, spec.time_cost)
         bound = min(float(model.input_bound), spec.input_cap)
         cells = law_cells(law_leg, tr.scale / lam, model.sigma, bound)
+        if time_cost_resolution(law_leg, cells) > TIME_COST_MAX_RATE_CELL:
+            from navtool.errors import PlanningError
+
+            raise PlanningError(
+                f"leg {k + 1}: its law table cannot resolve the time cost: psi falls by "
+                f"e^-{time_cost_resolution(law_leg, cells):.3g} per cell at {cells} cells "
+                f"(at most e^-{TIME_COST_MAX_RATE_CELL:g}; the decay length sigma^2/v = "
+                f"{model.sigma / math.sqrt(2.0 * spec.time_cost):.3g} m against a cell of "
+                f"{2.0 * tr.scale / lam / cells:.3g} m); lower [law] nominal_speed or "
+                "time_cost")
         push = 0.0 if isinstance(model, DubinsCar) else \
             wall_push(model.sigma, bound, tr.scale / lam)
         jobs.append((margin, law_leg, lam, cells, push))
@@ -237,9 +250,9 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
             q0 = np.array([q0[0], q0[1], fl.transform.angle])
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
-        # the law's own cost oracle: −log g_δ at the start waypoint (docs/design.md §2)
-        g0 = float(placed.law_success(q0[None, :])[0])
-        expected_cost = float(-np.log(g0)) if g0 > 0 else None
+        # the law's own cost oracle: −log g_δ at the start waypoint (docs/design.md §2);
+        # with a time cost, −log ψ_δ: energy plus q × time
+        expected_cost = float(placed.law_value(q0[None, :])[0])
         law_json = {"margin": law["margin"], "scale": law["scale"], "table": None}
         if law["table"] is not None:
             law_json["table"] = {**law["spec"], "id": law["table"].id,
