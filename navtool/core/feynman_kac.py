@@ -10,6 +10,17 @@ the probability that the *uncontrolled* process from q reaches the goal before l
 the domain. In a canonical leg's units (docs/design.md §3) the integrator is dζ = dW (g does
 not depend on σ or the scale) and the car is dx = κ cos θ dt, dy = κ sin θ dt, dθ = dW.
 
+With a time cost (``leg.mu`` > 0, :mod:`navtool.core.time_cost`) the same formula with
+killing gives the solution of ½Δψ − ½μψ = 0 (car: the same killing rate μ/2 per unit of
+canonical time):
+
+.. math:: \psi(q) = \mathbb{E}^q\big[e^{-\mu\tau/2}\, 1\{\zeta(\tau) \in \partial G\}\big],
+
+estimated exactly as a proportion: every path carries an independent exponential clock
+E ~ Exp(1) and succeeds when it reaches G before ∂D *and* μτ/2 < E, an event of
+probability e^{−μτ/2} given the path. So the estimate of ψ is again a Bernoulli count
+with its Clopper–Pearson interval (the clocks come from ``rng`` after the paths' seed).
+
 This is the independent check of the grid solvers and the baseline of the benchmarks.
 The estimator is the closed-loop kernel of :mod:`navtool.core.sim_kernels` run with
 u ≡ 0, so it shares its exit-time corrections: for the integrator the Brownian-bridge
@@ -63,6 +74,8 @@ def estimate_success(leg: CanonicalLeg, points: np.ndarray, n_paths: int, dt: fl
                      workers: int | None = None) -> list[ProportionEstimate]:
     """Monte Carlo estimate of g at canonical points (eq. 8), with exact intervals.
 
+    With ``leg.mu`` > 0: of ψ = E[e^{−μτ/2} 1{G first}] (killing; module notes).
+
     Parameters
     ----------
     leg
@@ -100,8 +113,12 @@ def estimate_success(leg: CanonicalLeg, points: np.ndarray, n_paths: int, dt: fl
     starts = np.repeat(pts, n_paths, axis=0)
     res = simulate([placed], starts, control_rate=1.0 / dt, dt=dt, time_cap=time_cap,
                    seed=seed, workers=workers, boundary=boundary, controlled=False)
+    success = res.outcome[:, 0] == 1
+    if leg.mu > 0:  # killing at rate μ/2: an independent exponential clock per path
+        clocks = rng.exponential(size=success.size)
+        success &= 0.5 * leg.mu * res.time[:, 0] < clocks
     out = res.outcome[:, 0].reshape(pts.shape[0], n_paths)
-    ok = np.count_nonzero(out == 1, axis=1)
+    ok = np.count_nonzero(success.reshape(pts.shape[0], n_paths), axis=1)
     timeouts = np.count_nonzero(out == 3, axis=1)
     return [ProportionEstimate.from_counts(int(k), n_paths, confidence, int(t))
             for k, t in zip(ok, timeouts, strict=True)]

@@ -103,6 +103,10 @@ class SimulationResult:
         The legs simulated (inclusive).
     seed
         The root seed sequence's entropy and spawn key.
+    time_cost
+        q ≥ 0, the law's cost per second (:mod:`navtool.core.time_cost`): the running
+        cost is q + ½uᵀ(ΣΣᵀ)⁻¹u, so a leg costs ``cost + time_cost · time``
+        (:meth:`total_cost`); ``cost`` stays the input energy.
     trajectories
         Recorded paths (the first ``record`` ones).
     """
@@ -122,6 +126,11 @@ class SimulationResult:
     seed: dict
     unbounded: bool = False
     trajectories: list[Trajectory] = field(default_factory=list)
+    time_cost: float = 0.0
+
+    def total_cost(self) -> np.ndarray:
+        """Energy plus q × time per path and leg: ∫ (q + ½uᵀ(ΣΣᵀ)⁻¹u) dt."""
+        return self.cost + self.time_cost * self.time
 
     @property
     def n_paths(self) -> int:
@@ -327,7 +336,8 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
              seed: int | np.random.SeedSequence, workers: int | None = None,
              first_leg: int = 0, last_leg: int | None = None, record: int = 0,
              unbounded: bool = False, first_path: int = 0, boundary: str = "bridge",
-             controlled: bool = True, block: int = BLOCK) -> SimulationResult:
+             controlled: bool = True, block: int = BLOCK,
+             time_cost: float = 0.0) -> SimulationResult:
     """Simulate the switched closed loop from many starts.
 
     Parameters
@@ -367,6 +377,9 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
         False simulates the uncontrolled process (u = 0), for Feynman–Kac estimates.
     block
         Paths per random stream (default :data:`BLOCK`).
+    time_cost
+        q ≥ 0, the cost per second the law was designed for (recorded for
+        :meth:`SimulationResult.total_cost`; the dynamics do not depend on it).
 
     Returns
     -------
@@ -384,7 +397,7 @@ def simulate(legs: Sequence[PlacedTable], starts: np.ndarray, *, control_rate: f
         workers=workers, first_leg=first_leg, last_leg=last_leg, record=record,
         unbounded=unbounded, boundary=boundary, controlled=controlled,
         seed_info={"entropy": str(root.entropy), "spawn_key": list(root.spawn_key),
-                   "first_path": int(first_path)})
+                   "first_path": int(first_path)}, time_cost=time_cost)
 
 
 def stream_state(seed: int, stream: tuple[int, ...], block: int) -> np.ndarray:
@@ -408,13 +421,16 @@ def simulate_blocks(legs: Sequence[PlacedTable], starts: np.ndarray, seeds: np.n
                     workers: int | None = None, first_leg: int = 0,
                     last_leg: int | None = None, record: int = 0, unbounded: bool = False,
                     boundary: str = "bridge", controlled: bool = True,
-                    seed_info: dict | None = None) -> SimulationResult:
+                    seed_info: dict | None = None, time_cost: float = 0.0
+                    ) -> SimulationResult:
     """Simulate paths in blocks, block b (paths ``[b·block, (b+1)·block)``) on ``seeds[b]``.
 
     The engine under :func:`simulate`: ``seeds`` holds one xoshiro256** state per block
     (e.g. from :func:`stream_state`, blocks of different streams side by side), and
     ``starts`` one start per path. Other parameters as :func:`simulate`.
     """
+    if not (np.isfinite(time_cost) and time_cost >= 0):
+        raise ValueError(f"time_cost must be a finite number >= 0, got {time_cost}")
     n_legs = len(legs)
     last = n_legs - 1 if last_leg is None else int(last_leg)
     if not 0 <= first_leg <= last < n_legs:
@@ -480,4 +496,5 @@ def simulate_blocks(legs: Sequence[PlacedTable], starts: np.ndarray, seeds: np.n
         time_cap=caps, first_leg=int(first_leg), last_leg=last,
         seed=seed_info or {"blocks": int(seeds.shape[0])},
         unbounded=bool(unbounded), trajectories=trajectories,
+        time_cost=float(time_cost),
     )
