@@ -165,7 +165,23 @@ def _missions() -> dict[str, list[PlacedTable]]:
                                   SingleIntegrator(2, 0.5, 2.0), solved, 1.08, 1.3),
                       PlacedTable(ann, Similarity.from_angle((4.0, 3.0), 2.0, -0.3),
                                   SingleIntegrator(2, 0.5, 2.0), ann, 1.02, 1.3)]
+        # the time-aware law (issue 16): a screened law table (μ = 400, |c| ≈ 20) with
+        # its wall push; to the firmware it is just another table
+        out["timecost"] = [PlacedTable(corridor_table(),
+                                       Similarity.from_angle((0.5, -1.0), 2.5, 0.2),
+                                       SingleIntegrator(2, 0.5, 2.0), time_cost_table(),
+                                       1.05, 1.3)]
     return out
+
+
+def time_cost_table() -> Table:
+    """The p = 4 corridor at μ = 400, solved, with the law's wall push (navtool.core.control)."""
+    from navtool.core.control import with_wall_push
+    from navtool.core.pde_integrator import solve_integrator
+
+    leg = CanonicalLeg("single-integrator", 2, (1.0, 0.5), 4.0, (0.6, 0.0), 0.12, mu=400.0)
+    table = with_wall_push(solve_integrator(leg, 64, error_estimate=False), 60.0)
+    return Table(table.leg, table.grid, table.g, table.control, {**table.meta, "id": "timed"})
 
 
 def _rotation3(a: float, b: float) -> np.ndarray:

@@ -102,7 +102,10 @@ _STRICT = 1.0 + 1e-9
 #: independent containment check (about the domain's centre) proves it too.
 _SHRINK = 1.0 - 1e-8
 
-CostFn = Callable[[int, np.ndarray], np.ndarray]
+#: ``cost(shape_index, canonical_points) -> (N,)``; a cost with a true ``uses_scale``
+#: attribute is called as ``cost(shape_index, canonical_points, scale)`` (the
+#: placement's ℓ: a time cost's μ = 2qℓ²/σ² depends on it).
+CostFn = Callable[..., np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -388,8 +391,10 @@ def _score(placement: Placement, group: ShapeGroup, start: np.ndarray,
     if heading is not None:
         y = np.column_stack([y, [(heading - placement.transform.angle) % (2 * math.pi)]])
     best = (math.inf, group.indices[0], "cost")
+    scaled = bool(getattr(cost, "uses_scale", False))
     for i in group.indices:
-        v = float(np.asarray(cost(i, y)).ravel()[0])
+        v = float(np.asarray(cost(i, y, placement.transform.scale) if scaled
+                             else cost(i, y)).ravel()[0])
         if v < best[0]:
             best = (v, i, "cost")
     return best

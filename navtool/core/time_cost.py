@@ -41,6 +41,14 @@ decays at least at ρ), and it is what the linear solver sees (a diagonal simila
 the M-matrix, so the scheme and its maximum principle are unchanged and the relative
 residual controls ψ's *relative* error everywhere). ``Table.meta['value_rate']`` holds ρ
 and −log ψ = −log φ + ρ d_G (:meth:`navtool.core.tables.Table.value`).
+
+Choosing legs (:func:`fit_cost_bound`). The fitting objective is the expected cost at
+a leg's start, now −log ψ_μ with μ set by the placement's scale. Fitting scores
+thousands of placements, so it uses the larger of two lower bounds of −log ψ_μ that
+need no solve: −log g (the catalog table, q = 0; ψ_μ ≤ g) and the free-space value
+V_free,μ (the goal ball alone, no walls; ψ_μ ≤ ψ_free). It is exact as μ → 0 and, as
+μ → ∞, up to the walls' share, which vanishes like e^{−2√μ w} for a start w clear of
+them.
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ import math
 import numpy as np
 
 __all__ = ["time_cost_from_speed", "nominal_speed", "canonical_mu", "discrete_rate",
-           "goal_distance"]
+           "goal_distance", "free_space_value", "fit_cost_bound"]
 
 
 def time_cost_from_speed(speed: float, sigma: float) -> float:
@@ -106,3 +114,44 @@ def goal_distance(goal_center, goal_radius: float, points: np.ndarray) -> np.nda
     c = np.asarray(goal_center, dtype=float)
     d = c.size
     return np.maximum(0.0, np.linalg.norm(pts[:, :d] - c, axis=1) - float(goal_radius))
+
+
+def free_space_value(mu: float, dim: int, r: np.ndarray, eps: float) -> np.ndarray:
+    r"""−log ψ of the goal ball B(c, ε) alone in free space, at distances r = |y − c|.
+
+    With k = √μ, the decaying solutions of ½Δψ = ½μψ, ψ(ε) = 1:
+
+    .. math:: V_1 = k(r - \varepsilon), \quad
+              V_2 = \log\frac{K_0(k\varepsilon)}{K_0(kr)}, \quad
+              V_3 = k(r - \varepsilon) + \log\frac{r}{\varepsilon}
+
+    (in one, two and three dimensions; 0 for r ≤ ε). A domain only lowers ψ, so this is
+    a lower bound of the leg's −log ψ.
+    """
+    from scipy.special import k0e
+
+    k = math.sqrt(max(mu, 0.0))
+    rr = np.maximum(np.asarray(r, dtype=float), eps)
+    if k == 0.0:
+        return np.zeros_like(rr)
+    if dim == 1:
+        return k * (rr - eps)
+    if dim == 2:
+        return k * (rr - eps) + np.log(k0e(k * eps) / k0e(k * rr))
+    return k * (rr - eps) + np.log(rr / eps)
+
+
+def fit_cost_bound(cost_q0: np.ndarray, mu: float, dim: int, goal_center, goal_radius,
+                   points: np.ndarray) -> np.ndarray:
+    r"""The fitting objective with a time cost: max(−log g, V_free,μ) (module notes).
+
+    .. math:: \max\big(-\log g(y),\ V_{\mathrm{free},\mu}(|y - c|)\big) \le -\log\psi_\mu(y)
+
+    ``cost_q0`` is −log g at the canonical ``points``; μ = 0 returns it unchanged.
+    """
+    base = np.asarray(cost_q0, dtype=float)
+    if mu <= 0:
+        return base
+    pts = np.atleast_2d(np.asarray(points, dtype=float))[:, :dim]
+    r = np.linalg.norm(pts - np.asarray(goal_center, dtype=float), axis=1)
+    return np.maximum(base, free_space_value(mu, dim, r, float(goal_radius)))

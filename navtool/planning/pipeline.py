@@ -36,6 +36,7 @@ from navtool.core.control import (
 )
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
+from navtool.core.time_cost import canonical_mu, fit_cost_bound
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 from navtool.io.table_file import table_sha256
 
@@ -128,8 +129,14 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
     return out
 
 
-def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.ndarray]:
-    """cost(k, canonical points) = −log g of shape k's table at those points."""
+def _cost_function(catalog, shapes, model, time_cost: float = 0.0
+                   ) -> Callable[..., np.ndarray]:
+    """cost(k, canonical points[, scale]) = −log g of shape k's table at those points.
+
+    With a time cost q > 0 the cost takes the placement's scale ℓ and is
+    max(−log g, V_free,μ) with μ = 2qℓ²/σ² (navtool.core.time_cost.fit_cost_bound: a
+    lower bound of −log ψ_μ, exact in both limits).
+    """
     tables = []
     for shape in shapes:
         if shape.model == "dubins":
@@ -149,7 +156,17 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
         with np.errstate(divide="ignore"):
             return -np.log(np.clip(g, 1e-300, 1.0))
 
-    return cost
+    if time_cost <= 0:
+        return cost
+
+    def combined(k: int, points: np.ndarray, scale: float) -> np.ndarray:
+        leg = tables[k].leg
+        mu = canonical_mu(time_cost, scale, model.sigma)
+        return fit_cost_bound(cost(k, points), mu, leg.dim, leg.goal_center,
+                              leg.goal_radius, points)
+
+    combined.uses_scale = True  # type: ignore[attr-defined]
+    return combined
 
 
 #: Extra domain rotations tried for the car (radians): a domain turned toward the
@@ -197,7 +214,7 @@ def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = 
         raise TableError(f"the catalog has no tables for the {d}-D {model.name} model "
                          "(run `navtool tables build`)",
                          file=str(catalog.directory / "catalog.json"))
-    cost = _cost_function(catalog, shapes, model)
+    cost = _cost_function(catalog, shapes, model, mission.law.time_cost)
     margin = start_margin(mission) if start_margin_value is None else start_margin_value
     fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
@@ -289,7 +306,11 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
                     "seed": mission.planner.seed, "path_length": float(path.length),
                     "space": getattr(path, "space_kind", "position"),
                     "used": getattr(path, "planner", mission.planner.name)},
-        "catalog": {"objective": "min expected cost -log g at the start waypoint",
+        "catalog": {"objective": "min expected cost -log g at the start waypoint"
+                    if spec.time_cost == 0 else
+                    "min expected cost at the start waypoint, max(-log g, free-space "
+                    "-log psi_mu) with mu = 2 q l^2 / sigma^2 (a lower bound of "
+                    "-log psi_mu)",
                     "shapes_considered": len(shapes)},
     }
     return plan, t3 - t2
