@@ -62,6 +62,11 @@ it no path was lost at 64, 128 or 256 cells, at mean costs 4.10, 3.42, 3.20.
 Placement: the law's table solves the canonical leg of D_i^δ at scale
 ℓ_δ = ℓ(1 − δ/ℓ) (:func:`margin_leg`), so in the canonical frame of D_i the law reads
 it at λy with λ = ℓ/ℓ_δ (:class:`~navtool.core.tables.PlacedTable`).
+
+Time cost (:mod:`navtool.core.time_cost`, docs/law.md "Paying for time"): with
+``LawSpec.time_cost`` q > 0 every leg's law table (also at δ = 0) solves the screened
+problem at its own μ = 2qℓ_δ²/σ², on a grid that resolves ψ's decay length
+(:func:`law_cells`: √μ h ≤ :data:`TIME_COST_RATE_CELL`, up to 512 cells in 2-D).
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Tables solved at plan time, kept in a content-addressed cache in the user's cache folder.
 
 A plan may need tables the shipped catalog does not hold — the law table of a leg's
-margin-shrunk domain (navtool/core/control.py), a car leg at its own κ. Such a table is
-fully determined by its *spec*: the canonical leg, the grid cells and the solver's
-scheme. The cache key is the sha256 of that spec (canonical JSON), the file is
+margin-shrunk domain (navtool/core/control.py), a car leg at its own κ, a leg's
+time-cost table at its own μ (navtool/core/time_cost.py; μ is part of the leg). Such
+a table is fully determined by its *spec*: the canonical leg, the grid cells and the
+solver's scheme. The cache key is the sha256 of that spec (canonical JSON), the file is
 ``<cache>/tables/<key>.npz`` in the table-file format (docs/table-format.md), written
 atomically; a hit is validated like any table file and must match the spec. The cache
 folder is ``$NAVTOOL_CACHE_DIR`` if set, else the platform's user cache folder
