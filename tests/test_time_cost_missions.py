@@ -162,3 +162,15 @@ def test_two_disks_fast_certifies_and_is_ten_times_faster(tmp_path):
     slow_lo, _ = _median_bounds(t_slow, conf)
     # measured medians 64 s against 1550–2430 s
     assert fast_up <= slow_lo / 10.0, (fast_up, slow_lo)
+
+
+def test_a_time_cost_the_tables_cannot_resolve_is_refused(tmp_path):
+    # v = 0.9 m/s: ψ's decay length σ²/v = 2.8 mm against 10.5 mm cells of leg 1's
+    # finest (512-cell) law table, e^-3.8 per cell: refused with one line
+    path = with_law(tmp_path, "nominal_speed = 0.9")
+    out = tmp_path / "p.json"
+    r = run("plan", path, "-o", out)
+    assert r.exit_code == 1, r.output
+    line = [ln for ln in r.output.splitlines() if ln.startswith("Error")]
+    assert len(line) == 1 and "leg 1" in line[0] and "nominal_speed" in line[0], r.output
+    assert not out.exists()
