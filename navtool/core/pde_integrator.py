@@ -12,6 +12,12 @@ probability of the bounded-input law on the grid, is
 
 with a canonical drift β (for certification β = sat_{Bℓ/σ²}(∇log g)).
 
+With a time cost (``leg.mu`` = μ > 0, :mod:`navtool.core.time_cost`) the open-loop
+problem is the screened ½Δψ − ½μψ = 0 with the same boundary values; the table then
+holds the scaled φ = ψ e^{ρ d_G} (solved as such, so ψ keeps its relative accuracy where
+it is far below the solver tolerance) and the control ∇log ψ from differences of log ψ
+(:func:`_log_control`); q = 0 tables are computed exactly as before.
+
 Discretisation (:mod:`navtool.core.cutcell`): central diffusion with Shortley–Weller
 cut cells at the true crossings of ∂D and ∂G, upwind drift; an M-matrix, so the
 discrete solution obeys the maximum principle and 0 ≤ g ≤ 1. Second order for Laplace,
@@ -364,10 +370,10 @@ def _solve_once(leg: CanonicalLeg, cells: tuple[int, ...], drift: Drift, tol: fl
                 guess: _Solved | None = None) -> _Solved:
     """One solve on one grid; ``guess`` a coarser solution (AMG's initial iterate).
 
-    With μ > 0 the unknowns are φ = ψ e^{ρ d_G} (:mod:`navtool.core.time_cost`): the
-    system D A D⁻¹ (Dφ) ... with D = diag(e^{ρ d_G}) is solved, entry (i, j) of A
-    multiplied by e^{ρ(d_i − d_j)} (never formed from the exponentials themselves, which
-    overflow far from the goal).
+    With μ > 0 the unknowns are φ = ψ e^{ρ d_G} (:mod:`navtool.core.time_cost`): with
+    S = diag(e^{ρ d_G}) the system (S A S⁻¹) φ = S b is solved, entry (i, j) of A
+    multiplied by e^{ρ(d_i − d_j)} (S itself is never formed: it overflows far from the
+    goal; b is non-zero only next to ∂G, where d_G < h).
     """
     geom = build_geometry(leg.semi_axes, leg.exponent, leg.goal_center, leg.goal_radius, cells)
     if geom.n_unknown == 0:
