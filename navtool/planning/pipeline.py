@@ -24,16 +24,19 @@ import numpy as np
 
 from navtool import __version__
 from navtool.core.control import (
+    TIME_COST_MAX_RATE_CELL,
     LawSpec,
     default_margin,
     hold_bound,
     law_cells,
     margin_leg,
     max_margin,
+    time_cost_resolution,
     wall_push,
 )
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
+from navtool.core.time_cost import canonical_mu, fit_cost_bound
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 from navtool.io.table_file import table_sha256
 
@@ -58,14 +61,15 @@ def law_spec(mission) -> LawSpec:
     """The mission's law: ``[law]`` values, or the documented defaults (core/control.py)."""
     model, rate = mission.vehicle, mission.control_rate
     choice = mission.law
+    q = float(choice.time_cost)
     cap = hold_bound(model, rate) if choice.input_cap is None else float(choice.input_cap)
     if choice.margin is not None:
-        return LawSpec(float(choice.margin), cap, "mission file [law] margin")
+        return LawSpec(float(choice.margin), cap, "mission file [law] margin", q)
     if isinstance(model, DubinsCar):
         return LawSpec(default_margin(model, rate), cap,
-                       "car: v / omega_max + v T (one turning radius and one hold)")
+                       "car: v / omega_max + v T (one turning radius and one hold)", q)
     return LawSpec(default_margin(model, rate, cap), cap,
-                   "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)")
+                   "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)", q)
 
 
 def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
@@ -85,13 +89,23 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
     jobs = []
     for k, (leg, tr) in enumerate(placements):
         want = spec.margin if margins is None else float(margins[k])
-        margin = min(want, max_margin(leg, tr.scale))
-        if margin <= 0.0:
+        margin = max(0.0, min(want, max_margin(leg, tr.scale)))
+        if margin <= 0.0 and spec.time_cost == 0.0:
             jobs.append((0.0, None, 1.0, 0, 0.0))
             continue
-        law_leg, lam = margin_leg(leg, tr.scale, margin, model)
+        law_leg, lam = margin_leg(leg, tr.scale, margin, model, spec.time_cost)
         bound = min(float(model.input_bound), spec.input_cap)
         cells = law_cells(law_leg, tr.scale / lam, model.sigma, bound)
+        if time_cost_resolution(law_leg, cells) > TIME_COST_MAX_RATE_CELL:
+            from navtool.errors import PlanningError
+
+            raise PlanningError(
+                f"leg {k + 1}: its law table cannot resolve the time cost: psi falls by "
+                f"e^-{time_cost_resolution(law_leg, cells):.3g} per cell at {cells} cells "
+                f"(at most e^-{TIME_COST_MAX_RATE_CELL:g}; the decay length sigma^2/v = "
+                f"{model.sigma / math.sqrt(2.0 * spec.time_cost):.3g} m against a cell of "
+                f"{2.0 * tr.scale / lam / cells:.3g} m); lower [law] nominal_speed or "
+                "time_cost")
         push = 0.0 if isinstance(model, DubinsCar) else \
             wall_push(model.sigma, bound, tr.scale / lam)
         jobs.append((margin, law_leg, lam, cells, push))
@@ -115,8 +129,14 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
     return out
 
 
-def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.ndarray]:
-    """cost(k, canonical points) = −log g of shape k's table at those points."""
+def _cost_function(catalog, shapes, model, time_cost: float = 0.0
+                   ) -> Callable[..., np.ndarray]:
+    """cost(k, canonical points[, scale]) = −log g of shape k's table at those points.
+
+    With a time cost q > 0 the cost takes the placement's scale ℓ and is
+    max(−log g, V_free,μ) with μ = 2qℓ²/σ² (navtool.core.time_cost.fit_cost_bound: a
+    lower bound of −log ψ_μ, exact in both limits).
+    """
     tables = []
     for shape in shapes:
         if shape.model == "dubins":
@@ -136,7 +156,17 @@ def _cost_function(catalog, shapes, model) -> Callable[[int, np.ndarray], np.nda
         with np.errstate(divide="ignore"):
             return -np.log(np.clip(g, 1e-300, 1.0))
 
-    return cost
+    if time_cost <= 0:
+        return cost
+
+    def combined(k: int, points: np.ndarray, scale: float) -> np.ndarray:
+        leg = tables[k].leg
+        mu = canonical_mu(time_cost, scale, model.sigma)
+        return fit_cost_bound(cost(k, points), mu, leg.dim, leg.goal_center,
+                              leg.goal_radius, points)
+
+    combined.uses_scale = True  # type: ignore[attr-defined]
+    return combined
 
 
 #: Extra domain rotations tried for the car (radians): a domain turned toward the
@@ -184,7 +214,7 @@ def route_and_fit(mission, catalog, *, progress: Callable[[str], None] | None = 
         raise TableError(f"the catalog has no tables for the {d}-D {model.name} model "
                          "(run `navtool tables build`)",
                          file=str(catalog.directory / "catalog.json"))
-    cost = _cost_function(catalog, shapes, model)
+    cost = _cost_function(catalog, shapes, model, mission.law.time_cost)
     margin = start_margin(mission) if start_margin_value is None else start_margin_value
     fitted_legs, waypoints = fit_legs(
         space, np.asarray(path.waypoints, dtype=float), start[:d], goal[:d],
@@ -237,9 +267,9 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
             q0 = np.array([q0[0], q0[1], fl.transform.angle])
             table_json.update({"kappa_leg": kappa_leg, "kappa_table": entry.leg.kappa,
                                "kappa_ratio": ratio})
-        # the law's own cost oracle: −log g_δ at the start waypoint (docs/design.md §2)
-        g0 = float(placed.law_success(q0[None, :])[0])
-        expected_cost = float(-np.log(g0)) if g0 > 0 else None
+        # the law's own cost oracle: −log g_δ at the start waypoint (docs/design.md §2);
+        # with a time cost, −log ψ_δ: energy plus q × time
+        expected_cost = float(placed.law_value(q0[None, :])[0])
         law_json = {"margin": law["margin"], "scale": law["scale"], "table": None}
         if law["table"] is not None:
             law_json["table"] = {**law["spec"], "id": law["table"].id,
@@ -276,7 +306,11 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
                     "seed": mission.planner.seed, "path_length": float(path.length),
                     "space": getattr(path, "space_kind", "position"),
                     "used": getattr(path, "planner", mission.planner.name)},
-        "catalog": {"objective": "min expected cost -log g at the start waypoint",
+        "catalog": {"objective": "min expected cost -log g at the start waypoint"
+                    if spec.time_cost == 0 else
+                    "min expected cost at the start waypoint, max(-log g, free-space "
+                    "-log psi_mu) with mu = 2 q l^2 / sigma^2 (a lower bound of "
+                    "-log psi_mu)",
                     "shapes_considered": len(shapes)},
     }
     return plan, t3 - t2
