@@ -406,7 +406,8 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
          progress: Callable[[str], None] | None = None, require: float | None = None,
          confidence: float = 0.95, paths: int = 4096, seed: int = 1, rounds: int = 4,
          workers: int | None = None, output: PathLike | None = None,
-         sample_progress: Callable[[int, int], None] | None = None) -> Plan:
+         sample_progress: Callable[[int, int], None] | None = None,
+         engine: Engine | None = None) -> Plan:
     """Plan a mission: OMPL waypoints, the maximal domain, a table and a law per leg.
 
     Parameters
@@ -430,6 +431,9 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
         Where the plan will be saved (recorded in the certificate).
     sample_progress
         ``callable(done, total)`` while a round samples paths.
+    engine
+        Where the rounds' paths run (:func:`navtool.exec.open_engine`); default: threads
+        in this process. The verdict is the same on any engine.
 
     Returns
     -------
@@ -464,7 +468,7 @@ def plan(mission: Mission | PathLike, *, tables: PathLike | None = None,
             result = plan_for_requirement(m.spec, catalog, require, confidence, paths=paths,
                                           seed=seed, rounds=rounds, tables_dir=tables,
                                           workers=workers, progress=progress,
-                                          sample_progress=sample_progress)
+                                          sample_progress=sample_progress, engine=engine)
     except (PlanningError, GeometryError) as exc:
         raise type(exc)(f"{m.source}: {exc}") from None
     out = Plan(result.plan, mission=m, free_geometry=result.free_geometry,

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import navtool
 import navtool.exec
 from navtool.cli.main import cli
 from navtool.core.certification import certify
@@ -361,3 +362,17 @@ def test_a_worker_with_other_tables_names_the_table(loaded, plan2, tmp_path, loc
     with pytest.raises(de.EngineError, match=f"the Dask worker tcp://127.0.0.1:.* cannot "
                                              f"load the plan: .*{used}"):
         certify(legs, plan["start"], control_rate=rate, paths=256, seed=1, runner=runner)
+
+
+def test_plan_require_on_a_local_cluster_gives_the_threads_verdict(plan2, local_engine):
+    """plan --require's rounds run on the engine: same plan and certificate bytes."""
+    mission = plan2.with_name("two_legs.toml")
+    docs = []
+    for engine in (ThreadEngine(1), local_engine):
+        result = navtool.plan(mission, require=0.9, paths=512, seed=3, rounds=2,
+                              engine=engine)
+        cert = dict(result.certificate.data)
+        cert.pop("selection", None)  # its rounds record wall-clock seconds
+        docs.append((result.to_json(), json.dumps(cert, sort_keys=True)))
+    assert docs[0] == docs[1]
+    assert json.loads(docs[0][1])["mission"]["decision"] in ("PASS", "FAIL", "UNDECIDED")

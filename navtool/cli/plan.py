@@ -22,7 +22,13 @@ from navtool.cli.common import (
     safe_text,
     stages,
 )
-from navtool.cli.options import json_option, plot_option, tables_option
+from navtool.cli.options import (
+    engine_options,
+    json_option,
+    open_cli_engine,
+    plot_option,
+    tables_option,
+)
 from navtool.io import limits as _limits
 
 __all__ = ["plan"]
@@ -60,6 +66,7 @@ def _probability(ctx, param, value):
               show_default=True, help="With --require: root seed (round r: seed + r - 1).")
 @click.option("--rounds", type=click.IntRange(min=1, max=16), default=4, show_default=True,
               help="With --require: most plan → certify → repair rounds.")
+@engine_options
 @click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
               help="With --require: simulation threads (results do not depend on it).")
 @click.option("--certificate", "cert_path", type=click.Path(dir_okay=False, path_type=Path),
@@ -75,15 +82,17 @@ def _probability(ctx, param, value):
 @click.option("--max-memory", type=click.IntRange(min=1), show_default=True,
               default=_limits.MAX_MEMORY_BYTES,
               help="Budget: bytes of memory planning may need (estimated up front).")
-def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
-         tables_dir: Path | None, require: float | None, confidence: float, paths: int,
-         seed: int, rounds: int, workers: int | None, cert_path: Path | None,
-         max_obstacles: int, max_map_cells: int, max_extent_ratio: float,
-         max_memory: int) -> None:
+@click.pass_context
+def plan(ctx: click.Context, mission: Path, output: Path | None, plot: Path | None,
+         as_json: bool, tables_dir: Path | None, require: float | None, confidence: float,
+         paths: int, seed: int, rounds: int, engine: str, scheduler: str | None,
+         workers: int | None, cert_path: Path | None, max_obstacles: int,
+         max_map_cells: int, max_extent_ratio: float, max_memory: int) -> None:
     """Plan MISSION (a navtool.mission/1 TOML file).
 
     Budgets (docs/hostile-input.md) are checked when the mission is read; beyond one
-    the mission is refused with one line naming the limit and its flag.
+    the mission is refused with one line naming the limit and its flag. With
+    --require, the rounds' paths run on --engine / --scheduler (docs/distributed.md).
     """
     import navtool
     from navtool.io.outputs import check_output
@@ -111,11 +120,14 @@ def plan(mission: Path, output: Path | None, plot: Path | None, as_json: bool,
             if not quiet():
                 con.print(safe_text(msg), highlight=False)
 
-        with progress_bar("sampling paths", paths, enabled=show) as update:
+        with open_cli_engine(ctx, engine, scheduler, workers) as eng, \
+                progress_bar(f"sampling paths · {eng.describe()}", paths,
+                             enabled=show) as update:
             result = navtool.plan(m, tables=tables_dir, require=require,
                                   confidence=confidence, paths=paths, seed=seed,
                                   rounds=rounds, workers=workers, output=out, progress=say,
-                                  sample_progress=lambda done, total: update(done, total))
+                                  sample_progress=lambda done, total: update(done, total),
+                                  engine=eng)
     result.save(out)
     cert_out = None
     if require is not None:

@@ -27,6 +27,7 @@ misses P at confidence 1 − α/K.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -137,7 +138,7 @@ def limiting_leg_line(plan: dict, cert, model, control_rate: float, best: float,
 def plan_for_requirement(mission, catalog, required: float, confidence: float = 0.95, *,
                          paths: int = 4096, seed: int = 1, rounds: int = DEFAULT_ROUNDS,
                          tables_dir=None, workers: int | None = None,
-                         runner_factory: Callable | None = None,
+                         engine=None,
                          composable: bool = False,
                          progress: Callable[[str], None] | None = None,
                          sample_progress: Callable[[int, int], None] | None = None
@@ -156,8 +157,10 @@ def plan_for_requirement(mission, catalog, required: float, confidence: float = 
         K, the most rounds (fixed in advance: it sets each round's confidence).
     tables_dir
         Catalog folder, for placing the plan's tables.
-    workers, runner_factory
-        Simulation threads, or ``runner_factory(legs) -> runner`` for another engine.
+    workers, engine
+        Simulation threads of the default in-process engine, or an engine
+        (:func:`navtool.exec.open_engine`: threads, a local Dask cluster or a scheduler's
+        workers) that runs every round's paths; the verdict does not depend on it.
     composable
         Also sample the composable bound in every round.
     progress
@@ -224,14 +227,19 @@ def plan_for_requirement(mission, catalog, required: float, confidence: float = 
         t0 = time.perf_counter()
         plan, _ = assemble_plan(mission, catalog, fitted, margins=margins)
         _, _, legs = place_legs(plan, tables_dir)
-        runner = runner_factory(legs) if runner_factory is not None else None
+        if engine is not None:
+            plan_bytes = (json.dumps(plan, indent=1, allow_nan=False) + "\n").encode()
+            runner = engine.runner(legs, plan_bytes, tables_dir)
+            sizing = engine.certify_options(len(legs))
+        else:
+            runner, sizing = None, {"window": max(2, workers or 2)}
         cur = [float(leg["law"]["margin"]) for leg in plan["legs"]]
         say(f"round {r}/{rounds}: certifying {len(legs)} legs "
             f"(margins {min(cur) * 1000:.3g}–{max(cur) * 1000:.3g} mm)")
         cert = certify(legs, plan["start"], control_rate=rate, paths=paths, seed=seed + r - 1,
                        confidence=round_conf, require=required, runner=runner,
-                       workers=workers, composable=composable, window=max(2, workers or 2),
-                       progress=sample_progress)
+                       workers=workers, composable=composable, progress=sample_progress,
+                       **sizing)
         raised: list[int] = []
         if cert.decision != "PASS":
             margins, raised = raised_margins(cur, [_loss(leg)[0] for leg in cert.legs])
