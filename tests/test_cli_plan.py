@@ -280,14 +280,15 @@ def test_missing_mission_file(tmp_path):
 # ----------------------------------------------------------------- bad arguments
 @pytest.mark.parametrize("args", [("plan",), ("plan", "m.toml", "--frobnicate"),
                                   ("plan", "m.toml", "-o"), ("plan", "a.toml", "b.toml")])
-def test_bad_arguments_exit_2(tmp_path, args):
-    (tmp_path / "m.toml").write_text(mission_text())
-    with CliRunner().isolated_filesystem(temp_dir=tmp_path):
-        shutil.copy(tmp_path / "m.toml", "m.toml")
-        r = CliRunner().invoke(cli, list(args))
-        assert r.exit_code == 2, r.output
-        assert "Traceback" not in r.output and r.stderr.startswith(("Usage:", "Error:"))
-        assert not list(Path(".").glob("*.json"))
+def test_bad_arguments_exit_2(tmp_path, monkeypatch, args):
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "m.toml").write_text(mission_text())
+    monkeypatch.chdir(work)
+    r = CliRunner().invoke(cli, list(args))
+    assert r.exit_code == 2, r.output
+    assert "Traceback" not in r.output and r.stderr.startswith(("Usage:", "Error:"))
+    assert not list(work.glob("*.json"))
 
 
 # ------------------------------------------------------------------ good runs
@@ -336,11 +337,10 @@ def test_rich_table_lists_every_leg(good_run):
     assert "wrote" in r.stdout and "again.plan.json" in r.stdout
 
 
-def test_default_output_name(tmp_path):
+def test_default_output_name(tmp_path, monkeypatch):
     (tmp_path / "m.toml").write_text(mission_text(mission__goal="[4.0, 2.0]"))
-    with CliRunner().isolated_filesystem(temp_dir=tmp_path):
-        shutil.copy(tmp_path / "m.toml", "m.toml")
-        r = CliRunner().invoke(cli, ["-q", "plan", "m.toml"])
-        assert r.exit_code == 0, r.output
-        assert r.stdout == ""
-        assert json.loads(Path("m.plan.json").read_text())["format"] == "navtool.plan/2"
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(cli, ["-q", "plan", "m.toml"])
+    assert r.exit_code == 0, r.output
+    assert r.stdout == ""
+    assert json.loads(Path("m.plan.json").read_text())["format"] == "navtool.plan/2"
