@@ -22,6 +22,7 @@ from navtool.core.pde_car_scheme import (
     car_grid,
     heading_stencil,
     scheme_matrix,
+    transition_probabilities,
 )
 from navtool.core.pde_car_solvers import solve_scheme
 from navtool.core.tables import CanonicalLeg
@@ -122,24 +123,40 @@ def test_iterative_solvers_match_direct_solve(method, kappa):
 
 
 def test_cyclic_line_solve_matches_dense_solve():
-    # with the transport couplings removed, one sweep solves each heading line's
-    # periodic tridiagonal system: compare one line with a dense solve
-    leg = leg_of(1.0, b=0.5, r=0.2)
-    grid = car_grid(leg, 16, 10)
-    s = assemble_car_scheme(leg, grid)
-    g = np.zeros(s.shape)
-    rhs = np.where(s.unknown[:, :, None], s.b, 0.0)
-    from navtool.core.pde_car_kernels import line_sweep
+    # the periodic tridiagonal solve of each heading line (Sherman–Morrison + Thomas),
+    # with random rows x_k − lo_k x_{k−1} − up_k x_{k+1} = r_k (lo_k + up_k < 1), and the
+    # shared factorisation of the regular lines, against a dense solve
+    from navtool.core.pde_car_kernels import _factor, _solve_factored, regular_line_factor
 
-    line_sweep(g, rhs, s.p1 * 0, s.p2 * 0, s.pm, s.pp, s.off1, s.off2, s.unknown, 1, 1)
-    i, j = np.argwhere(s.unknown & (s.b[:, :, 0] > 0))[0]
+    rng = np.random.default_rng(5)
+    for n in (4, 7, 64):
+        lo = rng.uniform(0.0, 0.5, n)
+        up = rng.uniform(0.0, 0.5, n) * (1.0 - lo) / 0.5 * 0.999
+        rhs = rng.standard_normal(n)
+        M = np.eye(n)
+        for k in range(n):
+            M[k, (k - 1) % n] -= lo[k]
+            M[k, (k + 1) % n] -= up[k]
+        cp, inv_den, z, out = (np.empty(n) for _ in range(4))
+        a0, den = _factor(lo, up, cp, inv_den, z)
+        _solve_factored(lo, cp, inv_den, z, a0, den, rhs, out)
+        assert np.abs(out - np.linalg.solve(M, rhs)).max() <= 1e-12
+    leg = leg_of(1.0, b=0.5, r=0.2)
+    s = assemble_car_scheme(leg, car_grid(leg, 16, 10))
+    F, a0, den = regular_line_factor(s.heading_rate, s.theta_rate)
+    tp = transition_probabilities(s)
+    i, j = np.argwhere(s.regular)[0]
     n = s.shape[2]
     M = np.eye(n)
     for k in range(n):
-        M[k, (k - 1) % n] -= s.pm[i, j, k]
-        M[k, (k + 1) % n] -= s.pp[i, j, k]
-    dense = np.linalg.solve(M, rhs[i, j])
-    assert np.abs(g[i, j] - dense).max() <= 1e-13
+        M[k, (k - 1) % n] -= tp["pm"][i, j, k]
+        M[k, (k + 1) % n] -= tp["pp"][i, j, k]
+    rhs = rng.standard_normal(n)
+    out = np.empty(n)
+    _solve_factored(F[2], F[3], F[4], F[5], a0, den, rhs, out)
+    assert np.abs(out - np.linalg.solve(M, rhs)).max() <= 1e-12
+    assert np.abs(F[0] - tp["p1"][i, j]).max() <= 1e-15
+    assert np.abs(F[1] - tp["p2"][i, j]).max() <= 1e-15
 
 
 @pytest.mark.parametrize("directions", [4, 8, 16, 32])

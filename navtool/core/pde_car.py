@@ -46,9 +46,9 @@ import numpy as np
 from scipy import ndimage
 
 from navtool.core.grid import UniformGrid
-from navtool.core.pde_car_kernels import prolong_add
+from navtool.core.pde_car_kernels import copy_lines, log_derivative, prolong_add
 from navtool.core.pde_car_scheme import DEFAULT_DIRECTIONS, CarScheme, assemble_car_scheme, car_grid
-from navtool.core.pde_car_solvers import coarsen_grid, solve_scheme
+from navtool.core.pde_car_solvers import build_hierarchy, solve_scheme
 from navtool.core.tables import CanonicalLeg, Table
 
 __all__ = [
@@ -73,9 +73,9 @@ def car_control(grid: UniformGrid, g: np.ndarray) -> np.ndarray:
     (log g_{k+1} − log g_{k−1}) / (2 h_θ): second order where g is smooth and
     well defined where g is tiny (g is floored at 1e-300). Shape ``(1, *grid.shape)``.
     """
-    lg = np.log(np.maximum(g, _TINY))
-    c = (np.roll(lg, -1, axis=2) - np.roll(lg, 1, axis=2)) / (2.0 * grid.spacing[2])
-    return c[None]
+    out = np.empty((1, *g.shape))
+    log_derivative(np.ascontiguousarray(g, dtype=float), 0.5 / grid.spacing[2], _TINY, out[0])
+    return out
 
 
 def _extend(scheme: CarScheme, g: np.ndarray, control: np.ndarray):
@@ -84,17 +84,15 @@ def _extend(scheme: CarScheme, g: np.ndarray, control: np.ndarray):
     g keeps 1 in Ḡ (exact); outside D it takes the nearest inside value, so
     interpolation between a node inside and one outside stays accurate up to ∂D (g is
     not 0 there for headings that point into D). The control takes the nearest
-    unknown node's value at every fixed node (per heading).
+    unknown node's value at every fixed node (per heading). In place.
     """
     unknown = scheme.unknown
     if not unknown.any():
         return g, control
     _, (ii, jj) = ndimage.distance_transform_edt(~unknown, return_indices=True)
-    g_ext = g[ii, jj, :]
-    c_ext = control[:, ii, jj, :]
     outside = (~unknown) & (scheme.fixed == 0.0)
-    g = np.where(outside[:, :, None], g_ext, g)
-    control = np.where(unknown[None, :, :, None], control, c_ext)
+    copy_lines(g, ii, jj, outside)
+    copy_lines(control[0], ii, jj, ~unknown)
     return g, control
 
 
@@ -106,16 +104,28 @@ def saturated_turn_drift(table: Table, bound: float) -> np.ndarray:
     return np.clip(table.control[0], -bound, bound)
 
 
-def _nested_start(leg, grid, turn_drift, tol, method, directions):
-    coarse = coarsen_grid(grid)
-    if coarse is None:
-        return None, None
-    beta = turn_drift
-    if beta is not None and not callable(beta):
-        beta = np.asarray(beta)[::2, ::2, :]
-    cs = assemble_car_scheme(leg, coarse, beta, directions=directions)
-    cr = solve_scheme(leg, cs, turn_drift=beta, tol=tol, method=method)
-    return cs, cr
+def _solve_nested(leg, levels, beta, tol, method):
+    """Solve every level to ``tol``, coarsest first (nested iteration).
+
+    Each level starts from the interpolated solution of the next coarser one. Returns
+    the finest result and its start (the grid 2h's solution interpolated; None on a
+    single level).
+    """
+    prev = None
+    x0 = None
+    result = None
+    for n in range(len(levels) - 1, -1, -1):
+        x0 = None
+        if prev is not None:
+            x0 = np.zeros(levels[n].shape)
+            prolong_add(prev, levels[n].scheme.unknown, x0)
+        result = solve_scheme(leg, levels[n].scheme, turn_drift=beta if n == 0 else None,
+                              tol=tol, method=method, x0=x0, levels=levels[n:],
+                              overwrite_x0=True)
+        prev = result.g
+    for lv in levels:
+        lv.release()
+    return result, x0
 
 
 def solve_car(
@@ -176,13 +186,9 @@ def solve_car(
     beta = turn_drift
     if beta is not None and not callable(beta):
         beta = np.asarray(beta, dtype=float)
-    cs, cr = _nested_start(leg, grid, beta, tol, method, directions)
     scheme = assemble_car_scheme(leg, grid, beta, directions=directions)
-    x0 = None
-    if cr is not None:
-        x0 = np.zeros(scheme.shape)
-        prolong_add(cr.g, scheme.unknown, x0)
-    result = solve_scheme(leg, scheme, turn_drift=beta, tol=tol, method=method, x0=x0)
+    levels = build_hierarchy(leg, scheme, beta)
+    result, x0 = _solve_nested(leg, levels, beta, tol, method)
     g = np.clip(result.g, 0.0, 1.0)
     error = {"max": float("nan"), "p90": float("nan"), "median": float("nan")}
     if x0 is not None:

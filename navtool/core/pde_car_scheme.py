@@ -34,6 +34,14 @@ position rather than to a staircase node (s = 1 for a regular step). Because D i
 (a superellipse with p ≥ 2) a node inside D only references unknown nodes or boundary
 values, and the exit condition holds exactly where the drift leaves D.
 
+Storage is compact (what makes a 128²×64 solve fit in a few arrays): the rates of a
+regular step depend on the heading only, so the scheme keeps them per heading
+(``heading_rate``), the crossing fractions and boundary values per spatial node and
+lattice direction (``fraction``, ``boundary_value``), and the turn drift β per node
+(closed loop only). The compiled kernels (:mod:`navtool.core.pde_car_kernels`) form the
+transition probabilities of a node on the fly; :func:`transition_probabilities` gives
+them as full arrays (tests, the sparse matrix of :func:`scheme_matrix`).
+
 Unknown nodes are the nodes in D \ Ḡ; the other nodes carry fixed values (1 in Ḡ,
 0 outside D) and the identity row g = value.
 """
@@ -43,15 +51,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-import scipy.sparse as sp
 
 from navtool.core.grid import UniformGrid
 from navtool.core.tables import CanonicalLeg
 
 __all__ = [
     "CarScheme", "car_grid", "assemble_car_scheme", "scheme_matrix", "crossing_fractions",
-    "lattice_directions", "heading_stencil", "DEFAULT_DIRECTIONS",
+    "lattice_directions", "heading_stencil", "transition_probabilities",
+    "DEFAULT_DIRECTIONS",
 ]
 
 _AXIS_TOL = 1e-12
@@ -95,7 +104,7 @@ def car_grid(leg: CanonicalLeg, cells: int, heading_cells: int) -> UniformGrid:
 
 @dataclass(frozen=True, eq=False)
 class CarScheme:
-    r"""The normalised linear system g = P g + b of the Markov chain.
+    r"""The Markov chain g = P g + b, stored compactly.
 
     Attributes
     ----------
@@ -105,17 +114,25 @@ class CarScheme:
         ``(nx, ny)`` mask of unknown nodes (in D \ Ḡ).
     fixed
         ``(nx, ny)`` values of the other nodes: 1 in Ḡ, 0 outside D.
-    p1, p2, pm, pp
-        Transition probabilities to the lattice points p + h v₁, p + h v₂ (the heading's
-        bracketing directions) and to θ ∓ h_θ, shape ``(nx, ny, nθ)``; 0 where the step
-        ends on a boundary.
-    b
-        Probability of jumping onto ∂G in one step (fixed value at fixed nodes).
-    diag
-        The unnormalised diagonal d (1 at fixed nodes): rows of the generator are d × rows
-        of (I − P), which the multigrid uses to move residuals between grids.
-    off1, off2
-        ``(nθ, 2)`` lattice offsets v₁, v₂ per heading.
+    offsets
+        ``(m, 2)`` lattice directions v used by the transport steps.
+    heading_dirs
+        ``(nθ, 2)`` indices into ``offsets`` of heading k's bracketing directions v₁, v₂.
+    heading_rate
+        ``(nθ, 2)`` regular-step rates κα/h, κβ/h of heading k (0 for an unused one).
+    fraction
+        ``(nx, ny, m)`` crossing fraction s ∈ (0, 1] of the step along ``offsets[d]``
+        from an unknown node (0: a regular step to the lattice point).
+    boundary_value
+        ``(nx, ny, m)`` the value (0 on ∂D, 1 on ∂G) where that step crosses.
+    theta_rate
+        1/(2 h_θ²), the rate of each heading jump from diffusion.
+    turn_drift
+        ``(nx, ny, nθ)`` canonical turn drift β (closed loop), or ``None``; it adds
+        β⁺/h_θ to the jump to θ + h_θ and β⁻/h_θ to the jump to θ − h_θ.
+    regular
+        ``(nx, ny)``: unknown nodes with no crossing on any heading (their heading lines
+        share one tridiagonal factorisation in the open loop).
     directions
         Number of lattice directions (see :func:`assemble_car_scheme`).
     """
@@ -123,15 +140,15 @@ class CarScheme:
     grid: UniformGrid
     unknown: np.ndarray
     fixed: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
-    pm: np.ndarray
-    pp: np.ndarray
-    b: np.ndarray
-    diag: np.ndarray
-    off1: np.ndarray
-    off2: np.ndarray
-    directions: int = 4
+    offsets: np.ndarray
+    heading_dirs: np.ndarray
+    heading_rate: np.ndarray
+    fraction: np.ndarray
+    boundary_value: np.ndarray
+    theta_rate: float
+    turn_drift: np.ndarray | None
+    regular: np.ndarray
+    directions: int = DEFAULT_DIRECTIONS
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -143,50 +160,21 @@ class CarScheme:
         """Number of unknowns (unknown spatial nodes × headings)."""
         return int(self.unknown.sum()) * self.shape[2]
 
+    @property
+    def off1(self) -> np.ndarray:
+        """``(nθ, 2)`` lattice offsets v₁ per heading."""
+        return self.offsets[self.heading_dirs[:, 0]]
+
+    @property
+    def off2(self) -> np.ndarray:
+        """``(nθ, 2)`` lattice offsets v₂ per heading."""
+        return self.offsets[self.heading_dirs[:, 1]]
+
     def initial(self) -> np.ndarray:
         """Fixed values at fixed nodes, 0 at unknown nodes."""
         g = np.zeros(self.shape)
         g[~self.unknown] = self.fixed[~self.unknown][:, None]
         return g
-
-
-def _wall_fraction(leg: CanonicalLeg, pts: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """First t in (0, 1] with p + t·step on ∂D (inf when p + step is still in D).
-
-    F(p + t step) is convex in t and F(p) < 1, so the root is unique; bisection.
-    """
-    dom = leg.domain()
-    out = np.full(pts.shape[0], np.inf)
-    crosses = ~dom.contains(pts + step)
-    if not crosses.any():
-        return out
-    p = pts[crosses]
-    lo = np.zeros(p.shape[0])
-    hi = np.ones(p.shape[0])
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        inside = dom.contains(p + mid[:, None] * step)
-        lo = np.where(inside, mid, lo)
-        hi = np.where(inside, hi, mid)
-    out[crosses] = hi
-    return out
-
-
-def _goal_fraction(leg: CanonicalLeg, pts: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """First t in (0, 1] with |p + t·step − c| = r (inf if the segment misses Ḡ)."""
-    w = pts - np.asarray(leg.goal_center)
-    a = float(step @ step)
-    bq = 2.0 * (w @ step)
-    cq = np.sum(w * w, axis=1) - leg.goal_radius**2
-    disc = bq * bq - 4.0 * a * cq
-    out = np.full(pts.shape[0], np.inf)
-    ok = disc >= 0.0
-    t = (-bq[ok] - np.sqrt(disc[ok])) / (2.0 * a)
-    tt = np.full(ok.sum(), np.inf)
-    hit = (t > 0.0) & (t <= 1.0)
-    tt[hit] = t[hit]
-    out[ok] = tt
-    return out
 
 
 def lattice_directions(count: int) -> np.ndarray:
@@ -239,47 +227,126 @@ def heading_stencil(theta: np.ndarray, directions: int):
     return v1.astype(np.int64), v2.astype(np.int64), w1, w2
 
 
+@numba.njit(cache=True)
+def _level(x, y, a, b, p):
+    return abs(x / a) ** p + abs(y / b) ** p
+
+
+@numba.njit(cache=True)
+def _classify(xs, ys, a, b, p, cx, cy, r, unknown, fixed):
+    """Mark the unknown nodes (in D, not in Ḡ); fixed = 1 in Ḡ, 0 elsewhere."""
+    for i in range(xs.shape[0]):
+        for j in range(ys.shape[0]):
+            x = xs[i]
+            y = ys[j]
+            goal = (x - cx) ** 2 + (y - cy) ** 2 <= r * r
+            unknown[i, j] = _level(x, y, a, b, p) < 1.0 and not goal
+            fixed[i, j] = 1.0 if goal else 0.0
+
+
+@numba.njit(cache=True)
+def _crossings(xs, ys, h, a, b, p, cx, cy, r, unknown, fixed, offsets, fraction, value):
+    """Fill fraction[i, j, d] (0: regular) and value[i, j, d] for every unknown node.
+
+    The step p → p + h v meets ∂G at the least root t ∈ (0, 1] of |p + t h v − c| = r
+    (the quadratic) and ∂D, when p + h v is outside D, at the unique t with
+    F(p + t h v) = 1 (F convex along the segment, F(p) < 1; 60 bisections). A lattice
+    point that is not an unknown node although the segment crosses nothing (on ∂D or
+    ∂G up to rounding) ends the step on the boundary there (s = 1, its fixed value).
+    """
+    nx, ny = unknown.shape
+    for i in range(nx):
+        for j in range(ny):
+            for d in range(offsets.shape[0]):
+                fraction[i, j, d] = 0.0
+                value[i, j, d] = 0.0
+            if not unknown[i, j]:
+                continue
+            x = xs[i]
+            y = ys[j]
+            for d in range(offsets.shape[0]):
+                vx = offsets[d, 0]
+                vy = offsets[d, 1]
+                sx = h * vx
+                sy = h * vy
+                wx = x - cx
+                wy = y - cy
+                qa = sx * sx + sy * sy
+                qb = 2.0 * (wx * sx + wy * sy)
+                qc = wx * wx + wy * wy - r * r
+                disc = qb * qb - 4.0 * qa * qc
+                tg = np.inf
+                if disc >= 0.0:
+                    t = (-qb - np.sqrt(disc)) / (2.0 * qa)
+                    if t > 0.0 and t <= 1.0:
+                        tg = t
+                tw = np.inf
+                if not _level(x + sx, y + sy, a, b, p) < 1.0:
+                    lo = 0.0
+                    hi = 1.0
+                    for _ in range(60):
+                        mid = 0.5 * (lo + hi)
+                        if _level(x + mid * sx, y + mid * sy, a, b, p) < 1.0:
+                            lo = mid
+                        else:
+                            hi = mid
+                    tw = hi
+                t = min(tw, tg)
+                if t < np.inf:
+                    fraction[i, j, d] = max(t, _MIN_FRACTION)
+                    value[i, j, d] = 1.0 if tg <= tw else 0.0
+                else:
+                    ni = min(max(i + vx, 0), nx - 1)
+                    nj = min(max(j + vy, 0), ny - 1)
+                    if not unknown[ni, nj]:
+                        fraction[i, j, d] = 1.0
+                        value[i, j, d] = fixed[ni, nj]
+
+
+def _classified_nodes(leg: CanonicalLeg, grid: UniformGrid):
+    nx, ny = grid.shape[0], grid.shape[1]
+    unknown = np.zeros((nx, ny), dtype=np.bool_)
+    fixed = np.zeros((nx, ny))
+    a, b = (float(v) for v in leg.semi_axes)
+    c = leg.goal_center
+    _classify(grid.axis(0), grid.axis(1), a, b, float(leg.exponent), float(c[0]),
+              float(c[1]), float(leg.goal_radius), unknown, fixed)
+    return unknown, fixed
+
+
 def crossing_fractions(
-    leg: CanonicalLeg, grid: UniformGrid, unknown: np.ndarray, fixed: np.ndarray,
-    directions,
-) -> dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]:
-    """Boundary crossings along lattice directions.
+    leg: CanonicalLeg, grid: UniformGrid, offsets: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""Node classes and boundary crossings along lattice directions.
+
+    Parameters
+    ----------
+    leg, grid
+        The car leg and a grid from :func:`car_grid`.
+    offsets
+        ``(m, 2)`` integer lattice directions v.
 
     Returns
     -------
-    dict
-        For each direction v (a tuple of two ints): ``(s, value)``, arrays ``(nx, ny)``.
-        ``s`` is the fraction of the segment from an unknown node p to p + h v at which
-        it first meets ∂D (value 0) or ∂G (value 1), or ``nan`` when the lattice point is
-        reached first (a regular step). ``fixed`` holds the values of the nodes that are
-        not unknown (used when a lattice point lies on a boundary up to rounding).
+    unknown, fixed : numpy.ndarray
+        ``(nx, ny)``: the unknown nodes (in D \ Ḡ) and the others' values (1 in Ḡ, 0
+        outside D).
+    fraction, value : numpy.ndarray
+        ``(nx, ny, m)``: the fraction s ∈ (0, 1] of the segment from an unknown node p
+        to p + h v at which it first meets ∂D (value 0) or ∂G (value 1), or 0 when the
+        lattice point is reached first (a regular step).
     """
-    x, y = grid.axis(0), grid.axis(1)
-    xx, yy = np.meshgrid(x, y, indexing="ij")
-    idx = np.nonzero(unknown)
-    pts = np.column_stack([xx[idx], yy[idx]])
-    h = grid.spacing[0]
+    unknown, fixed = _classified_nodes(leg, grid)
     nx, ny = unknown.shape
-    out = {}
-    for v in directions:
-        v = (int(v[0]), int(v[1]))
-        step = h * np.array(v, dtype=float)
-        tw = _wall_fraction(leg, pts, step)
-        tg = _goal_fraction(leg, pts, step)
-        t = np.minimum(tw, tg)
-        s = np.full(unknown.shape, np.nan)
-        val = np.zeros(unknown.shape)
-        hit = np.isfinite(t)
-        s[idx[0][hit], idx[1][hit]] = np.maximum(t[hit], _MIN_FRACTION)
-        val[idx[0][hit], idx[1][hit]] = (tg[hit] <= tw[hit]).astype(float)
-        # a lattice point on ∂G or ∂D up to rounding: the step ends on the boundary
-        ni = np.clip(idx[0] + v[0], 0, nx - 1)
-        nj = np.clip(idx[1] + v[1], 0, ny - 1)
-        missed = ~hit & ~unknown[ni, nj]
-        s[idx[0][missed], idx[1][missed]] = 1.0
-        val[idx[0][missed], idx[1][missed]] = fixed[ni[missed], nj[missed]]
-        out[v] = (s, val)
-    return out
+    m = offsets.shape[0]
+    fraction = np.empty((nx, ny, m))
+    value = np.empty((nx, ny, m))
+    a, b = (float(v) for v in leg.semi_axes)
+    c = leg.goal_center
+    _crossings(grid.axis(0), grid.axis(1), float(grid.spacing[0]), a, b,
+               float(leg.exponent), float(c[0]), float(c[1]), float(leg.goal_radius),
+               unknown, fixed, np.ascontiguousarray(offsets, dtype=np.int64), fraction, value)
+    return unknown, fixed, fraction, value
 
 
 TurnDrift = Callable[[np.ndarray], np.ndarray] | np.ndarray
@@ -297,14 +364,14 @@ def _turn_drift_on_nodes(turn_drift: TurnDrift | None, grid: UniformGrid) -> np.
             raise ValueError(f"turn_drift array has shape {beta.shape}, grid {grid.shape}")
     if not np.all(np.isfinite(beta)):
         raise ValueError("turn_drift must be finite")
-    return beta
+    return np.ascontiguousarray(beta)
 
 
 def assemble_car_scheme(
     leg: CanonicalLeg, grid: UniformGrid, turn_drift: TurnDrift | None = None,
     directions: int = DEFAULT_DIRECTIONS,
 ) -> CarScheme:
-    """Transition probabilities of the upwind Markov chain on ``grid``.
+    """The upwind Markov chain on ``grid`` (rates and boundary crossings).
 
     Parameters
     ----------
@@ -322,60 +389,80 @@ def assemble_car_scheme(
     Returns
     -------
     CarScheme
-        The normalised system g = P g + b (see the module docstring for the rates).
+        The chain (see the module docstring for the rates).
     """
     if leg.model != "dubins":
         raise ValueError("assemble_car_scheme needs a car leg")
     kappa = float(leg.kappa)
-    nx, ny, nt = grid.shape
+    nt = grid.shape[2]
     h, ht = grid.spacing[0], grid.spacing[2]
-    x, y, th = grid.axes()
-    xx, yy = np.meshgrid(x, y, indexing="ij")
-    pos = np.column_stack([xx.ravel(), yy.ravel()])
-    inside = leg.domain().contains(pos).reshape(nx, ny)
-    c = np.asarray(leg.goal_center)
-    in_goal = ((xx - c[0]) ** 2 + (yy - c[1]) ** 2) <= leg.goal_radius**2
-    unknown = inside & ~in_goal
-    fixed = np.where(in_goal, 1.0, 0.0)
-
+    th = grid.axis(2)
     off1, off2, w1, w2 = heading_stencil(th, directions)
-    used = {tuple(v) for v in np.vstack([off1[w1 > 0], off2[w2 > 0]])}
-    cross = crossing_fractions(leg, grid, unknown, fixed, sorted(used))
-
-    total = np.zeros((nx, ny, nt))
-    p1 = np.zeros((nx, ny, nt))
-    p2 = np.zeros((nx, ny, nt))
-    inflow = np.zeros((nx, ny, nt))
+    used = sorted({tuple(int(a) for a in v) for v in np.vstack([off1[w1 > 0], off2[w2 > 0]])})
+    index = {v: i for i, v in enumerate(used)}
+    offsets = np.array(used, dtype=np.int64).reshape(-1, 2)
+    heading_dirs = np.zeros((nt, 2), dtype=np.int64)
+    heading_rate = np.zeros((nt, 2))
     for k in range(nt):
-        for off, w, p in ((off1, w1, p1), (off2, w2, p2)):
-            if w[k] == 0.0:
-                continue
-            s, v = cross[(int(off[k, 0]), int(off[k, 1]))]
-            regular = np.isnan(s)
-            rate = kappa * w[k] / (h * np.where(regular, 1.0, s))
-            total[:, :, k] += rate
-            p[:, :, k] = np.where(regular, rate, 0.0)
-            inflow[:, :, k] += np.where(regular, 0.0, rate * v)
+        for col, off, w in ((0, off1, w1), (1, off2, w2)):
+            if w[k] > 0.0:
+                heading_dirs[k, col] = index[(int(off[k, 0]), int(off[k, 1]))]
+                heading_rate[k, col] = kappa * w[k] / h
+    unknown, fixed, fraction, boundary_value = crossing_fractions(leg, grid, offsets)
+    regular = unknown & ~np.any(fraction > 0.0, axis=2)
     beta = _turn_drift_on_nodes(turn_drift, grid)
-    base = 0.5 / ht**2
-    if beta is None:
+    return CarScheme(grid, unknown, fixed, offsets, heading_dirs, heading_rate, fraction,
+                     boundary_value, 0.5 / ht**2, beta, regular, int(directions))
+
+
+def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
+    """The chain's transition probabilities as full node arrays (tests, sparse matrix).
+
+    Returns
+    -------
+    dict
+        ``p1``, ``p2`` (to p + h v₁, p + h v₂; 0 where the step crosses a boundary),
+        ``pm``, ``pp`` (to θ ∓ h_θ), ``b`` (one-step probability of reaching ∂G; the
+        fixed value at fixed nodes) and ``diag`` (the total rate d; 1 at fixed nodes),
+        each ``(nx, ny, nθ)``.
+    """
+    nx, ny, nt = scheme.shape
+    ht = scheme.grid.spacing[2]
+    total = np.zeros((nx, ny, nt))
+    inflow = np.zeros((nx, ny, nt))
+    p = [np.zeros((nx, ny, nt)), np.zeros((nx, ny, nt))]
+    for k in range(nt):
+        for col in range(2):
+            rate = scheme.heading_rate[k, col]
+            if rate == 0.0:
+                continue
+            d = scheme.heading_dirs[k, col]
+            s = scheme.fraction[:, :, d]
+            crossing = s > 0.0
+            r = rate / np.where(crossing, s, 1.0)
+            total[:, :, k] += r
+            p[col][:, :, k] = np.where(crossing, 0.0, r)
+            inflow[:, :, k] += np.where(crossing, r * scheme.boundary_value[:, :, d], 0.0)
+    base = scheme.theta_rate
+    if scheme.turn_drift is None:
         ap = np.full((nx, ny, nt), base)
         am = ap.copy()
     else:
-        ap = base + np.maximum(beta, 0.0) / ht
-        am = base + np.maximum(-beta, 0.0) / ht
+        ap = base + np.maximum(scheme.turn_drift, 0.0) / ht
+        am = base + np.maximum(-scheme.turn_drift, 0.0) / ht
     d = total + ap + am
-    mask = unknown[:, :, None]
-    p1 = np.where(mask, p1 / d, 0.0)
-    p2 = np.where(mask, p2 / d, 0.0)
-    pp = np.where(mask, ap / d, 0.0)
-    pm = np.where(mask, am / d, 0.0)
-    b = np.where(mask, inflow / d, fixed[:, :, None])
-    diag = np.where(mask, d, 1.0)
-    return CarScheme(grid, unknown, fixed, p1, p2, pm, pp, b, diag, off1, off2, int(directions))
+    mask = scheme.unknown[:, :, None]
+    return {
+        "p1": np.where(mask, p[0] / d, 0.0),
+        "p2": np.where(mask, p[1] / d, 0.0),
+        "pp": np.where(mask, ap / d, 0.0),
+        "pm": np.where(mask, am / d, 0.0),
+        "b": np.where(mask, inflow / d, scheme.fixed[:, :, None]),
+        "diag": np.where(mask, d, 1.0),
+    }
 
 
-def scheme_matrix(scheme: CarScheme) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+def scheme_matrix(scheme: CarScheme):
     """The system (I − P) g_U = b_U over the unknowns, as a sparse matrix.
 
     Returns
@@ -387,6 +474,9 @@ def scheme_matrix(scheme: CarScheme) -> tuple[sp.csr_matrix, np.ndarray, np.ndar
     index : numpy.ndarray
         Flat (C-order) grid index of each unknown.
     """
+    import scipy.sparse as sp
+
+    tp = transition_probabilities(scheme)
     nx, ny, nt = scheme.shape
     full = np.broadcast_to(scheme.unknown[:, :, None], (nx, ny, nt))
     index = np.flatnonzero(full)
@@ -396,6 +486,7 @@ def scheme_matrix(scheme: CarScheme) -> tuple[sp.csr_matrix, np.ndarray, np.ndar
     rows = [np.arange(index.size)]
     cols = [np.arange(index.size)]
     vals = [np.ones(index.size)]
+    off1, off2 = scheme.off1, scheme.off2
 
     def add(prob, ii, jj, kk):
         p = prob[i, j, k]
@@ -409,12 +500,12 @@ def scheme_matrix(scheme: CarScheme) -> tuple[sp.csr_matrix, np.ndarray, np.ndar
         cols.append(col)
         vals.append(-p[nz])
 
-    add(scheme.p1, i + scheme.off1[k, 0], j + scheme.off1[k, 1], k)
-    add(scheme.p2, i + scheme.off2[k, 0], j + scheme.off2[k, 1], k)
-    add(scheme.pp, i, j, (k + 1) % nt)
-    add(scheme.pm, i, j, (k - 1) % nt)
+    add(tp["p1"], i + off1[k, 0], j + off1[k, 1], k)
+    add(tp["p2"], i + off2[k, 0], j + off2[k, 1], k)
+    add(tp["pp"], i, j, (k + 1) % nt)
+    add(tp["pm"], i, j, (k - 1) % nt)
     A = sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(index.size, index.size),
     )
-    return A, scheme.b.ravel()[index].copy(), index
+    return A, tp["b"].ravel()[index].copy(), index
