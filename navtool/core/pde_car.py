@@ -104,15 +104,32 @@ def saturated_turn_drift(table: Table, bound: float) -> np.ndarray:
     return np.clip(table.control[0], -bound, bound)
 
 
+def _richardson(scheme: CarScheme, g: np.ndarray, coarse: np.ndarray,
+                coarse_unknown: np.ndarray) -> np.ndarray:
+    """Two-grid Richardson extrapolation for a first-order error, limited (in place).
+
+    c = g_h − g_2h at the nodes the grids share (0 at the coarse grid's fixed nodes),
+    interpolated bilinearly to the other nodes, g* = g_h + c. The correction is limited
+    to g* ∈ [g_h/2, (1 + g_h)/2]: 0 ≤ g* ≤ 1, g* = 0 and 1 exactly where g_h is, and
+    log g* within log 2 of log g_h (so ∂θ log g stays finite).
+    """
+    corr = np.where(coarse_unknown[:, :, None], g[::2, ::2, :] - coarse, 0.0)
+    full = np.zeros(scheme.shape)
+    prolong_add(corr, scheme.unknown, full)
+    del corr
+    full += g
+    np.clip(full, 0.5 * g, 0.5 * (1.0 + g), out=full)
+    return full
+
+
 def _solve_nested(leg, levels, beta, tol, method):
     """Solve every level to ``tol``, coarsest first (nested iteration).
 
     Each level starts from the interpolated solution of the next coarser one. Returns
-    the finest result and its start (the grid 2h's solution interpolated; None on a
-    single level).
+    the finest result and the solution on the grid 2h (None on a single level).
     """
     prev = None
-    x0 = None
+    coarse = None
     result = None
     for n in range(len(levels) - 1, -1, -1):
         x0 = None
@@ -122,10 +139,10 @@ def _solve_nested(leg, levels, beta, tol, method):
         result = solve_scheme(leg, levels[n].scheme, turn_drift=beta if n == 0 else None,
                               tol=tol, method=method, x0=x0, levels=levels[n:],
                               overwrite_x0=True)
-        prev = result.g
+        coarse, prev = prev, result.g
     for lv in levels:
         lv.release()
-    return result, x0
+    return result, coarse
 
 
 def solve_car(
@@ -137,6 +154,7 @@ def solve_car(
     tol: float = 1e-8,
     method: str = "auto",
     directions: int = DEFAULT_DIRECTIONS,
+    extrapolate: bool = False,
 ) -> Table:
     """Solve the car's success PDE on a canonical leg and return the table.
 
@@ -165,6 +183,9 @@ def solve_car(
         default: each heading split between its two bracketing lattice directions of
         max-norm ≤ 2, which cuts the crosswind numerical diffusion; see
         :func:`navtool.core.pde_car_scheme.heading_stencil`).
+    extrapolate
+        Return the two-grid Richardson table g* = g_h + (g_h − g_2h) (limited, see
+        :func:`_richardson`) from the nested solve's grid 2h, at no extra cost.
 
     Returns
     -------
@@ -188,14 +209,18 @@ def solve_car(
         beta = np.asarray(beta, dtype=float)
     scheme = assemble_car_scheme(leg, grid, beta, directions=directions)
     levels = build_hierarchy(leg, scheme, beta)
-    result, x0 = _solve_nested(leg, levels, beta, tol, method)
-    g = np.clip(result.g, 0.0, 1.0)
+    result, coarse = _solve_nested(leg, levels, beta, tol, method)
+    g = np.clip(result.g, 0.0, 1.0, out=result.g)
     error = {"max": float("nan"), "p90": float("nan"), "median": float("nan")}
-    if x0 is not None:
-        diff = np.abs(g - x0)[scheme.unknown]
+    if coarse is not None:
+        coarse_unknown = levels[1].scheme.unknown
+        diff = np.abs(g[::2, ::2, :] - coarse)[coarse_unknown]
         error = {k: float(_ORDER_HALF * f(diff)) for k, f in
                  (("max", np.max), ("p90", lambda a: np.quantile(a, 0.9)),
                   ("median", np.median))}
+        if extrapolate:
+            g = _richardson(scheme, g, coarse, coarse_unknown)
+    del levels, coarse
     control = car_control(grid, g)
     g, control = _extend(scheme, g, control)
     meta = {
@@ -214,8 +239,9 @@ def solve_car(
         "error_estimate_max": error["max"],
         "error_estimate_median": error["median"],
         "error_estimate_method": (
-            "|g_h - g_2h| / (sqrt(2) - 1) over unknown nodes (90th percentile; max and "
-            "median also given): Richardson bound for the observed order 1/2"),
+            "|g_h - g_2h| / (sqrt(2) - 1) over the unknown nodes of the grid 2h (90th "
+            "percentile; max and median also given): Richardson bound for the order 1/2"),
+        "extrapolated": bool(extrapolate and np.isfinite(error["p90"])),
         "seconds": time.perf_counter() - t0,
         "closed_loop": turn_drift is not None,
     }

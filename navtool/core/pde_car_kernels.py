@@ -39,8 +39,8 @@ def chain_arrays(scheme) -> tuple:
     """The scheme's arrays in the order the kernels take them (``chain``).
 
     (unknown, regular, flat offsets of v₁, v₂ per heading ``(nθ, 2)``, direction
-    indices ``(nθ, 2)``, regular rates ``(nθ, 2)``, fraction, boundary_value, 1/(2h_θ²),
-    1/h_θ, β (a dummy in the open loop), closed loop?)
+    indices ``(nθ, 2)``, regular rates ``(nθ, 2)``, crossing_row, fraction,
+    boundary_value, 1/(2h_θ²), 1/h_θ, β (a dummy in the open loop), closed loop?)
     """
     beta = scheme.turn_drift
     closed = beta is not None
@@ -51,7 +51,7 @@ def chain_arrays(scheme) -> tuple:
     flat = np.ascontiguousarray((off[:, :, 0] * ny + off[:, :, 1]) * nt, dtype=np.int64)
     ht = scheme.grid.spacing[2]
     return (scheme.unknown, scheme.regular, flat, scheme.heading_dirs,
-            scheme.heading_rate, scheme.fraction, scheme.boundary_value,
+            scheme.heading_rate, scheme.crossing_row, scheme.fraction, scheme.boundary_value,
             float(scheme.theta_rate), float(1.0 / ht), beta, bool(closed))
 
 
@@ -160,7 +160,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
     With ``rhs_is_b`` the right-hand side is the scheme's b, formed on the fly (``rhs``
     is not read).
     """
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     F, a0r, densm = reg
     nx, ny, nt = g.shape
     gf = g.reshape(-1)
@@ -193,12 +193,13 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
                             + (0.0 if rhs_is_b else rf[b + k]))
                 _solve_factored(flo, fcp, finv, fz, a0r, densm, r, sol)
             else:
+                rw = row[i, j]
                 for k in range(nt):
                     o1 = hd[k, 0]
                     o2 = hd[k, 1]
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    p1, p2, pm, pp, bk, _ = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                                                   hr[k, 1], frac[i, j, o2], bval[i, j, o2],
+                    p1, p2, pm, pp, bk, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                                                   hr[k, 1], frac[rw, o2], bval[rw, o2],
                                                    ap, am)
                     v = bk if rhs_is_b else rf[b + k]
                     if p1 != 0.0:
@@ -217,7 +218,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
 @numba.njit(cache=True)
 def apply_operator(g, chain, reg, out):
     """Compute out = (I − P) g on unknown nodes, 0 on fixed nodes."""
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     F = reg[0]
     fp1 = F[0]
     fp2 = F[1]
@@ -243,14 +244,15 @@ def apply_operator(g, chain, reg, out):
                 of[b + k] = (gf[b + k] - flo[k] * (gf[b + k - 1] + gf[b])
                              - fp1[k] * gf[b + k + fo1[k]] - fp2[k] * gf[b + k + fo2[k]])
             else:
+                rw = row[i, j]
                 for k in range(nt):
                     o1 = hd[k, 0]
                     o2 = hd[k, 1]
                     km = k - 1 if k > 0 else nt - 1
                     kp = k + 1 if k < nt - 1 else 0
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    p1, p2, pm, pp, _, _ = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                                                  hr[k, 1], frac[i, j, o2], bval[i, j, o2],
+                    p1, p2, pm, pp, _, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                                                  hr[k, 1], frac[rw, o2], bval[rw, o2],
                                                   ap, am)
                     v = gf[b + k] - pm * gf[b + km] - pp * gf[b + kp]
                     if p1 != 0.0:
@@ -268,7 +270,7 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
     is not read).
     """
     apply_operator(g, chain, reg, out)
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     of = out.reshape(-1)
     rf = rhs.reshape(-1)
     nx, ny, nt = g.shape
@@ -289,12 +291,13 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
                     of[b + k] = v
                     s += v * v
             else:
+                rw = row[i, j]
                 for k in range(nt):
                     o1 = hd[k, 0]
                     o2 = hd[k, 1]
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    bk = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                                hr[k, 1], frac[i, j, o2], bval[i, j, o2], ap, am)[4]
+                    bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                                hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
                     v = bk - of[b + k]
                     of[b + k] = v
                     s += v * v
@@ -304,19 +307,20 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
 @numba.njit(cache=True)
 def dot_b(v, chain):
     """Σ b·v over the nodes (b formed on the fly; 0 on regular and fixed nodes)."""
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     nx, ny, nt = v.shape
     s = 0.0
     for i in range(nx):
         for j in range(ny):
             if not unknown[i, j] or regular[i, j]:
                 continue
+            rw = row[i, j]
             for k in range(nt):
                 o1 = hd[k, 0]
                 o2 = hd[k, 1]
                 ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                bk = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                            hr[k, 1], frac[i, j, o2], bval[i, j, o2], ap, am)[4]
+                bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                            hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
                 s += bk * v[i, j, k]
     return s
 
@@ -324,7 +328,7 @@ def dot_b(v, chain):
 @numba.njit(cache=True)
 def boundary_rhs(chain, out):
     """The one-step probability b of jumping onto ∂G (0 at fixed and regular nodes)."""
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     nx, ny, nt = out.shape
     for i in range(nx):
         for j in range(ny):
@@ -332,31 +336,33 @@ def boundary_rhs(chain, out):
                 out[i, j, k] = 0.0
             if not unknown[i, j] or regular[i, j]:
                 continue
+            rw = row[i, j]
             for k in range(nt):
                 o1 = hd[k, 0]
                 o2 = hd[k, 1]
                 ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                out[i, j, k] = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                                      hr[k, 1], frac[i, j, o2], bval[i, j, o2], ap, am)[4]
+                out[i, j, k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                                      hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
 
 
 @numba.njit(cache=True)
 def _line_rates(chain, i, j, out):
     """out[k] = d at node (i, j, k) (an unknown node), computed from the rates."""
-    unknown, regular, fo, hd, hr, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
     nt = out.shape[0]
+    rw = row[i, j]
     for k in range(nt):
         o1 = hd[k, 0]
         o2 = hd[k, 1]
         ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-        out[k] = _probs(hr[k, 0], frac[i, j, o1], bval[i, j, o1],
-                        hr[k, 1], frac[i, j, o2], bval[i, j, o2], ap, am)[5]
+        out[k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
+                        hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[5]
 
 
 @numba.njit(cache=True)
 def total_rates(chain, reg, out):
     """out[i, j, k] = d, the total jump rate (1 at fixed nodes)."""
-    unknown, regular, closed = chain[0], chain[1], chain[10]
+    unknown, regular, closed = chain[0], chain[1], chain[11]
     fd = reg[0][6]
     nx, ny, nt = out.shape
     line = np.empty(nt)
@@ -381,7 +387,7 @@ def restrict(fine, chain_f, reg_f, chain_c, out):
     Rows of the normalised system are generator rows divided by d, so the residual is
     moved between grids in generator units: r_c = R(d_f r_f)/d_c.
     """
-    unknown_f, regular_f, closed_f = chain_f[0], chain_f[1], chain_f[10]
+    unknown_f, regular_f, closed_f = chain_f[0], chain_f[1], chain_f[11]
     unknown_c = chain_c[0]
     nxc, nyc, nt = out.shape
     nxf, nyf = fine.shape[0], fine.shape[1]

@@ -36,9 +36,9 @@ values, and the exit condition holds exactly where the drift leaves D.
 
 Storage is compact (what makes a 128²×64 solve fit in a few arrays): the rates of a
 regular step depend on the heading only, so the scheme keeps them per heading
-(``heading_rate``), the crossing fractions and boundary values per spatial node and
-lattice direction (``fraction``, ``boundary_value``), and the turn drift β per node
-(closed loop only). The compiled kernels (:mod:`navtool.core.pde_car_kernels`) form the
+(``heading_rate``), the crossing fractions and boundary values per lattice direction
+for the spatial nodes near ∂D and ∂G only (``fraction``, ``boundary_value``, rows
+indexed by ``crossing_row``), and the turn drift β per node (closed loop only). The compiled kernels (:mod:`navtool.core.pde_car_kernels`) form the
 transition probabilities of a node on the fly; :func:`transition_probabilities` gives
 them as full arrays (tests, the sparse matrix of :func:`scheme_matrix`).
 
@@ -120,11 +120,14 @@ class CarScheme:
         ``(nθ, 2)`` indices into ``offsets`` of heading k's bracketing directions v₁, v₂.
     heading_rate
         ``(nθ, 2)`` regular-step rates κα/h, κβ/h of heading k (0 for an unused one).
+    crossing_row
+        ``(nx, ny)`` row of the node in ``fraction`` and ``boundary_value``: its own row
+        for an unknown node with a crossing on some heading, else the last row (zeros).
     fraction
-        ``(nx, ny, m)`` crossing fraction s ∈ (0, 1] of the step along ``offsets[d]``
-        from an unknown node (0: a regular step to the lattice point).
+        ``(rows, m)`` crossing fraction s ∈ (0, 1] of the step along ``offsets[d]``
+        from that node (0: a regular step to the lattice point).
     boundary_value
-        ``(nx, ny, m)`` the value (0 on ∂D, 1 on ∂G) where that step crosses.
+        ``(rows, m)`` the value (0 on ∂D, 1 on ∂G) where that step crosses.
     theta_rate
         1/(2 h_θ²), the rate of each heading jump from diffusion.
     turn_drift
@@ -143,6 +146,7 @@ class CarScheme:
     offsets: np.ndarray
     heading_dirs: np.ndarray
     heading_rate: np.ndarray
+    crossing_row: np.ndarray
     fraction: np.ndarray
     boundary_value: np.ndarray
     theta_rate: float
@@ -177,20 +181,24 @@ class CarScheme:
         return g
 
 
+_MAX_NORM = {8: 1, 16: 2, 32: 3, 48: 4, 80: 5, 96: 6, 144: 7, 176: 8}
+
+
 def lattice_directions(count: int) -> np.ndarray:
     """The ``count`` transport directions, primitive lattice vectors sorted by angle.
 
-    4: the axes (the classical upwind scheme); 8: also the diagonals (max(|m₁|, |m₂|) ≤ 1);
-    16: max(|m₁|, |m₂|) ≤ 2; 32: ≤ 3.
+    4: the axes (the classical upwind scheme); otherwise all primitive vectors with
+    max(|m₁|, |m₂|) ≤ M: 8 (M = 1, the diagonals too), 16 (M = 2), 32 (3), 48 (4),
+    80 (5), 96 (6), 144 (7), 176 (8).
     """
     if count == 4:
         vs = [(1, 0), (0, 1), (-1, 0), (0, -1)]
-    elif count in (8, 16, 32):
-        m = {8: 1, 16: 2, 32: 3}[count]
+    elif count in _MAX_NORM:
+        m = _MAX_NORM[count]
         vs = [(a, b) for a in range(-m, m + 1) for b in range(-m, m + 1)
               if (a, b) != (0, 0) and np.gcd(a, b) == 1]
     else:
-        raise ValueError(f"directions must be 4, 8, 16 or 32, got {count}")
+        raise ValueError(f"directions must be 4 or one of {sorted(_MAX_NORM)}, got {count}")
     vs.sort(key=lambda v: np.mod(np.arctan2(v[1], v[0]), 2 * np.pi))
     return np.array(vs, dtype=np.int64)
 
@@ -349,6 +357,20 @@ def crossing_fractions(
     return unknown, fixed, fraction, value
 
 
+def _compact_crossings(fraction: np.ndarray, value: np.ndarray):
+    """Rows of the nodes with a crossing, and a last all-zero row for every other node."""
+    nx, ny, m = fraction.shape
+    crossing = np.any(fraction > 0.0, axis=2)
+    n = int(crossing.sum())
+    row = np.full((nx, ny), n, dtype=np.int64)
+    row[crossing] = np.arange(n)
+    frac = np.zeros((n + 1, m))
+    val = np.zeros((n + 1, m))
+    frac[:n] = fraction[crossing]
+    val[:n] = value[crossing]
+    return crossing, row, frac, val
+
+
 TurnDrift = Callable[[np.ndarray], np.ndarray] | np.ndarray
 
 
@@ -409,10 +431,11 @@ def assemble_car_scheme(
                 heading_dirs[k, col] = index[(int(off[k, 0]), int(off[k, 1]))]
                 heading_rate[k, col] = kappa * w[k] / h
     unknown, fixed, fraction, boundary_value = crossing_fractions(leg, grid, offsets)
-    regular = unknown & ~np.any(fraction > 0.0, axis=2)
+    crossing, row, fraction, boundary_value = _compact_crossings(fraction, boundary_value)
+    regular = unknown & ~crossing
     beta = _turn_drift_on_nodes(turn_drift, grid)
-    return CarScheme(grid, unknown, fixed, offsets, heading_dirs, heading_rate, fraction,
-                     boundary_value, 0.5 / ht**2, beta, regular, int(directions))
+    return CarScheme(grid, unknown, fixed, offsets, heading_dirs, heading_rate, row,
+                     fraction, boundary_value, 0.5 / ht**2, beta, regular, int(directions))
 
 
 def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
@@ -437,12 +460,13 @@ def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
             if rate == 0.0:
                 continue
             d = scheme.heading_dirs[k, col]
-            s = scheme.fraction[:, :, d]
+            s = scheme.fraction[scheme.crossing_row, d]
             crossing = s > 0.0
             r = rate / np.where(crossing, s, 1.0)
             total[:, :, k] += r
             p[col][:, :, k] = np.where(crossing, 0.0, r)
-            inflow[:, :, k] += np.where(crossing, r * scheme.boundary_value[:, :, d], 0.0)
+            inflow[:, :, k] += np.where(
+                crossing, r * scheme.boundary_value[scheme.crossing_row, d], 0.0)
     base = scheme.theta_rate
     if scheme.turn_drift is None:
         ap = np.full((nx, ny, nt), base)
