@@ -1,12 +1,24 @@
-"""Benchmark of the car PDE solver: time, iterations, residual and peak memory.
+"""Benchmark of the car tables: solve time and peak memory, accuracy, κ tolerance.
 
-For κ ≈ 0.05, 0.5, 5 and grids 64²×32, 128²×64, 160²×72 on a canonical leg (p = 4,
-semi-axes (1, 1), goal r = 0.15 at (0.5, 0), 16 transport directions): navtool's
-solver (BiCGStab with a multigrid V-cycle preconditioner, line Gauss–Seidel smoothing)
-beside scipy's ILU-preconditioned BiCGStab (spilu + bicgstab) on the same matrix in the
-same run. Every case runs in a fresh child process, so ``peak_rss_mb`` (the child's
-maximum resident set) is the memory of that case alone; the scipy run gets a hard time
-cap (the child is terminated) and the row says so. Run as a script to print JSON.
+* **solve** — ``solve_car(leg, 128, 64)`` with its defaults (the table a plan solves at
+  a leg's own κ: 48 lattice directions, nested iteration over the grids h, 2h, ...,
+  two-grid Richardson) on the canonical leg p = 4, semi-axes (1, 1), goal r = 0.15 at
+  (0.55, 0), for κ ∈ {0.05, 0.15, 0.5, 1.5, 5}; also 256²×64 (the catalog's solve grid)
+  at κ ∈ {0.05, 0.5, 5}. Every case runs in a fresh child process: ``seconds`` is the
+  solve after the compiled kernels are loaded (a 16-cell solve at the same κ), and
+  ``peak_rss_mb`` the child's maximum resident set (Python, numpy, scipy, numba and the
+  solve). Beside it, in the same run and on the same 128²×64 matrix, scipy's ILU
+  (spilu, drop 1e-4, fill 10) + BiCGStab in its own child with a hard time cap.
+* **accuracy** — shapes (1, 1) and (1, 0.3), κ ∈ {0.05, 5}: g at the 20 states of
+  ``tests/car_fk_reference.lattice_states`` (grid nodes ≥ 3 goal radii from the goal
+  centre, a pilot estimate of g in [0.03, 0.97]) against that module's Feynman–Kac
+  estimate with 250 000 paths each (Clopper–Pearson 95% half-width ≤ 0.002), for
+  grids 64²×32 … 256²×64 (and 512²×128 at κ = 5), extrapolated (the default) and not.
+  The tests (tests/test_car_accuracy.py) use the same states and seeds.
+* **kappa_tolerance** — max |g(κ e^δ) − g(κ)| over the nodes of D \\ G (and over the
+  nodes ≥ 3 goal radii from the goal) at 128²×64, δ ∈ {0.01, 0.03, 0.1}.
+
+Run as a script to print JSON.
 """
 
 from __future__ import annotations
@@ -14,56 +26,56 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import resource
+import sys
 import time
+from pathlib import Path
 
-KAPPAS = (0.05, 0.5, 5.0)
-GRIDS = ((64, 32), (128, 64), (160, 72))
+TESTS = Path(__file__).resolve().parents[1] / "tests"
+
+SOLVE_KAPPAS = (0.05, 0.15, 0.5, 1.5, 5.0)
+SOLVE_GRIDS = ((128, 64), (256, 64))
+LARGE_GRID_KAPPAS = (0.05, 0.5, 5.0)
+ILU_KAPPAS = (0.05, 0.5, 5.0)
 ILU_CAP_SECONDS = 20.0
-TOL = 1e-8
-GS_MAX_CYCLES = 100  # 400 sweeps
+ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
+ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
+ACCURACY_FINE = {5.0: ((512, 128),)}
+FK_PATHS = 250_000
+STATES = 20
+TOL_DELTAS = (0.01, 0.03, 0.1)
 
 
-def _leg(kappa: float):
+def _leg(kappa: float, b: float = 1.0):
     from navtool.core.tables import CanonicalLeg
 
-    return CanonicalLeg("dubins", 2, (1.0, 1.0), 4.0, (0.5, 0.0), 0.15, kappa)
+    return CanonicalLeg("dubins", 2, (1.0, b), 4.0, (0.55, 0.0), 0.15 * b, kappa)
 
 
-def _navtool_case(kappa, cells, nt, with_gs, queue):
-    from navtool.core.pde_car_scheme import assemble_car_scheme, car_grid
-    from navtool.core.pde_car_solvers import solve_scheme
-    from navtool.errors import SolverError
+def state_seed(b: float, kappa: float) -> int:
+    """Seed of the accuracy states of a case (shared with tests/test_car_accuracy.py)."""
+    return int(round(1000 * b + 10 * kappa))
 
-    leg = _leg(kappa)
-    grid = car_grid(leg, cells, nt)
-    solve_scheme(leg, assemble_car_scheme(leg, car_grid(leg, 16, 8)))  # load kernels
+
+def fk_seed(b: float, kappa: float) -> int:
+    """Seed of the Feynman–Kac paths of a case (shared with the tests)."""
+    return 99 + int(round(100 * b)) + int(round(10 * kappa))
+
+
+def _navtool_case(kappa, cells, nt, queue):
+    from navtool.core.pde_car import solve_car
+
+    solve_car(_leg(kappa), 16, 8)  # load the compiled kernels of this κ's solver path
     t0 = time.perf_counter()
-    scheme = assemble_car_scheme(leg, grid)
-    t_asm = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    res = solve_scheme(leg, scheme, tol=TOL, method="bicgstab")
-    t_solve = time.perf_counter() - t1
-    row = {
-        "unknowns": scheme.n_unknowns, "assemble_seconds": t_asm,
-        "solve_seconds": t_solve, "total_seconds": t_asm + t_solve,
-        "bicgstab_iterations": res.iterations, "fine_equivalent_sweeps": res.sweeps,
-        "residual": res.residual, "solver": res.solver,
-    }
-    t2 = time.perf_counter()
-    res = solve_scheme(leg, scheme, tol=TOL, method="multigrid")
-    row["multigrid"] = {"seconds": time.perf_counter() - t2, "v_cycles": res.iterations,
-                        "residual": res.residual}
-    if with_gs:
-        t2 = time.perf_counter()
-        try:
-            gs = solve_scheme(leg, scheme, tol=TOL, method="gauss-seidel",
-                              max_iter=GS_MAX_CYCLES)
-            row["gauss_seidel"] = {"seconds": time.perf_counter() - t2, "sweeps": gs.sweeps,
-                                   "residual": gs.residual}
-        except SolverError as exc:
-            row["gauss_seidel"] = {"seconds": time.perf_counter() - t2, "status": str(exc)}
-    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    queue.put(row)
+    table = solve_car(_leg(kappa), cells, nt)
+    seconds = time.perf_counter() - t0
+    m = table.meta
+    queue.put({
+        "seconds": seconds, "solver": m["solver"], "iterations": m["iterations"],
+        "residual": m["residual"], "directions": m["directions"],
+        "extrapolated": m["extrapolated"], "error_estimate": m["error_estimate"],
+        "nodes": int(table.g.size),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    })
 
 
 def _ilu_case(kappa, cells, nt, queue):
@@ -76,7 +88,7 @@ def _ilu_case(kappa, cells, nt, queue):
     A, b, _ = scheme_matrix(assemble_car_scheme(leg, car_grid(leg, cells, nt)))
     A = A.tocsc()
     t0 = time.perf_counter()
-    queue.put({"stage": "spilu started"})
+    queue.put({"stage": "spilu started", "unknowns": int(A.shape[0])})
     ilu = spla.spilu(A, drop_tol=1e-4, fill_factor=10)
     t_setup = time.perf_counter() - t0
     queue.put({"stage": "bicgstab started", "setup_seconds": t_setup})
@@ -86,7 +98,7 @@ def _ilu_case(kappa, cells, nt, queue):
     def cb(_x):
         count[0] += 1
 
-    x, info = spla.bicgstab(A, b, rtol=TOL, atol=0.0, maxiter=5000, M=M, callback=cb)
+    x, info = spla.bicgstab(A, b, rtol=1e-8, atol=0.0, maxiter=5000, M=M, callback=cb)
     res = float(np.linalg.norm(b - A @ x) / np.linalg.norm(b))
     queue.put({
         "stage": "done", "status": "ok" if info == 0 else f"not converged (info={info})",
@@ -116,38 +128,121 @@ def _run_child(target, args, timeout):
             last["status"] = f"capped at {timeout:.0f} s during {last.get('stage', 'setup')}"
             return last
     proc.join()
+    last.pop("stage", None)
     return last
 
 
-def run(kappas=KAPPAS, grids=GRIDS, ilu_cap: float = ILU_CAP_SECONDS) -> dict:
-    """Time the solvers case by case; returns a JSON-ready dict."""
+def solve_rows(ilu_cap: float = ILU_CAP_SECONDS) -> list[dict]:
+    """Time and memory per κ and grid, each in a child; scipy beside at 128²×64."""
     rows = []
-    for cells, nt in grids:
-        for kappa in kappas:
+    for cells, nt in SOLVE_GRIDS:
+        for kappa in SOLVE_KAPPAS:
+            if cells > 128 and kappa not in LARGE_GRID_KAPPAS:
+                continue
             row = {"cells": cells, "heading_cells": nt, "kappa": kappa}
-            with_gs = cells <= 128 and kappa in (kappas[0], kappas[-1])
-            row.update(_run_child(_navtool_case, (kappa, cells, nt, with_gs), 600.0))
-            ilu = _run_child(_ilu_case, (kappa, cells, nt), ilu_cap)
-            ilu.pop("stage", None)
-            row["ilu_bicgstab"] = ilu
-            if ilu.get("status") == "ok":
-                row["ilu_over_navtool_time"] = ilu["seconds"] / row["solve_seconds"]
+            row.update(_run_child(_navtool_case, (kappa, cells, nt), 600.0))
+            if cells == 128 and kappa in ILU_KAPPAS:
+                row["ilu_bicgstab"] = _run_child(_ilu_case, (kappa, cells, nt), ilu_cap)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    return {"benchmark": "pde_car", "tol": TOL, "ilu_cap_seconds": ilu_cap, "rows": rows}
+    return rows
+
+
+def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
+                  count: int = STATES) -> dict:
+    """Max |g − p̂| at the reference states of a case, per grid, with and without
+    extrapolation (g at grid nodes: no interpolation)."""
+    import numpy as np
+    from scipy.stats import beta as beta_dist
+
+    sys.path.insert(0, str(TESTS))
+    from car_fk_reference import fk_counts, lattice_states, reference_dt
+
+    from navtool.core.pde_car import solve_car
+
+    leg = _leg(kappa, b)
+    states = lattice_states(leg, count, state_seed(b, kappa))
+    t0 = time.perf_counter()
+    k, running = fk_counts(leg, states, paths, fk_seed(b, kappa))
+    fk_seconds = time.perf_counter() - t0
+    lo = np.where(k > 0, beta_dist.ppf(0.025, k, paths - k + 1), 0.0)
+    hi = np.where(k < paths, beta_dist.ppf(0.975, k + 1, paths - k), 1.0)
+    p = k / paths
+    out = {"b": b, "kappa": kappa, "states": states.tolist(), "fk_estimate": p.tolist(),
+           "fk_paths": paths, "fk_dt": reference_dt(kappa), "fk_running": int(running.sum()),
+           "fk_halfwidth_max": float(np.max((hi - lo) / 2)), "fk_seconds": fk_seconds,
+           "grids": {}}
+    for cells, nt in grids:
+        for extrapolate in (True, False):
+            t0 = time.perf_counter()
+            table = solve_car(leg, cells, nt, extrapolate=extrapolate)
+            seconds = time.perf_counter() - t0
+            err = table.evaluate(states)[0] - p
+            name = f"{cells}x{nt}" + ("" if extrapolate else " plain")
+            out["grids"][name] = {"max_abs_error": float(np.abs(err).max()),
+                                  "rms_error": float(np.sqrt(np.mean(err**2))),
+                                  "errors": err.tolist(), "seconds": seconds}
+        print(json.dumps({"case": [b, kappa], "grid": [cells, nt],
+                          "max": out["grids"][f"{cells}x{nt}"]["max_abs_error"],
+                          "plain": out["grids"][f"{cells}x{nt} plain"]["max_abs_error"]}),
+              flush=True)
+    return out
+
+
+def kappa_tolerance() -> list[dict]:
+    """Sensitivity of g to κ at 128²×64: what a catalog κ off by e^δ costs."""
+    import numpy as np
+
+    from navtool.core.pde_car import solve_car
+
+    rows = []
+    for b in (1.0, 0.3):
+        for kappa in (0.05, 0.5, 5.0):
+            base = solve_car(_leg(kappa, b), 128, 64)
+            nodes = base.grid.nodes()[:, :, 0, :2]
+            leg = _leg(kappa, b)
+            level = leg.domain().level(nodes.reshape(-1, 2)).reshape(nodes.shape[:2])
+            dist = np.hypot(nodes[..., 0] - 0.55, nodes[..., 1])
+            inside = (level < 1.0) & (dist > leg.goal_radius)
+            far = (level <= 0.9) & (dist >= 3 * leg.goal_radius)
+            for delta in TOL_DELTAS:
+                other = solve_car(_leg(kappa * float(np.exp(delta)), b), 128, 64)
+                dg = np.abs(other.g - base.g)
+                rows.append({"b": b, "kappa": kappa, "delta": delta,
+                             "max_dg": float(dg[inside].max()),
+                             "max_dg_far": float(dg[far].max()),
+                             "max_dg_over_delta": float(dg[inside].max() / delta)})
+    return rows
+
+
+def run(ilu_cap: float = ILU_CAP_SECONDS) -> dict:
+    """Every part; returns a JSON-ready dict."""
+    out = {"benchmark": "pde_car", "tol": 1e-8, "ilu_cap_seconds": ilu_cap,
+           "rows": solve_rows(ilu_cap)}
+    out["accuracy"] = [accuracy_case(b, k, ACCURACY_GRIDS + ACCURACY_FINE.get(k, ()))
+                       for b, k in ACCURACY_CASES]
+    out["kappa_tolerance"] = kappa_tolerance()
+    return out
+
+
+def summary(result: dict) -> list[tuple[str, object]]:
+    """README rows: time and memory per κ, scipy beside, accuracy vs Feynman–Kac."""
+    rows = []
+    for r in result["rows"]:
+        name = f"{r['cells']}²×{r['heading_cells']} κ={r['kappa']:g}"
+        value = f"{r['seconds']:.2f} / {r['peak_rss_mb']:.0f}"
+        ilu = r.get("ilu_bicgstab")
+        if ilu is not None:
+            value += (f" (scipy ILU+BiCGStab {ilu['seconds']:.1f} s)"
+                      if ilu.get("status") == "ok" else f" (scipy ILU+BiCGStab: {ilu['status']})")
+        rows.append((f"car solve {name} [s] / peak RSS MB", value))
+    for a in result.get("accuracy", []):
+        best = ", ".join(f"{g} {v['max_abs_error']:.4f}" for g, v in a["grids"].items()
+                         if not g.endswith("plain") and not g.startswith(("64x", "128x32")))
+        rows.append((f"car max |g − FK| b={a['b']:g} κ={a['kappa']:g} (20 states, FK ±"
+                     f"{a['fk_halfwidth_max']:.4f})", best))
+    return rows
 
 
 if __name__ == "__main__":
     print(json.dumps(run(), indent=1))
-
-
-def summary(result: dict) -> list[tuple[str, object]]:
-    """README rows: time, residual and peak memory per grid and κ."""
-    rows = []
-    for r in result["rows"]:
-        name = f"{r['cells']}²×{r['heading_cells']} κ={r['kappa']:g}"
-        rows.append((f"car solve {name} [s] / residual / peak RSS MB",
-                     f"{r['total_seconds']:.2f} / {r['residual']:.1e} / {r['peak_rss_mb']:.0f}"))
-    rows.append(("scipy spilu + BiCGStab", "did not finish within the cap on any grid "
-                 f"({result.get('ilu_cap_seconds')} s)"))
-    return rows

@@ -12,7 +12,6 @@ import scipy.sparse.linalg as spla
 from scipy.stats import beta as beta_dist
 
 from navtool.core.pde_car import (
-    extrapolate_car,
     saturated_turn_drift,
     solve_car,
     subsample_car_table,
@@ -142,7 +141,7 @@ def test_cyclic_line_solve_matches_dense_solve():
         _solve_factored(lo, cp, inv_den, z, a0, den, rhs, out)
         assert np.abs(out - np.linalg.solve(M, rhs)).max() <= 1e-12
     leg = leg_of(1.0, b=0.5, r=0.2)
-    s = assemble_car_scheme(leg, car_grid(leg, 16, 10))
+    s = assemble_car_scheme(leg, car_grid(leg, 32, 10), directions=16)
     F, a0, den = regular_line_factor(s.heading_rate, s.theta_rate)
     tp = transition_probabilities(s)
     i, j = np.argwhere(s.regular)[0]
@@ -246,7 +245,8 @@ def test_observed_order_of_convergence():
     # approach monotone (the chain underestimates: heading noise is smeared in time)
     leg = leg_of(1.0)
     start = np.array([[0.6, 0.3, -np.pi / 2]])
-    vals = [solve_car(leg, c, 32).evaluate(start)[0][0] for c in (64, 128, 256)]
+    vals = [solve_car(leg, c, 32, directions=16, extrapolate=False).evaluate(start)[0][0]
+            for c in (64, 128, 256)]
     d1, d2 = vals[1] - vals[0], vals[2] - vals[1]
     assert d1 > 0 and d2 > 0
     order = np.log2(d1 / d2)
@@ -283,12 +283,12 @@ def _upwind_steering(g, bound, ht):
 def test_closed_loop_steering_helps_and_tends_to_open_loop():
     leg = leg_of(1.0)
     cells, nt = 32, 16
-    g = solve_car(leg, cells, nt, tol=1e-11)
+    g = solve_car(leg, cells, nt, tol=1e-11, extrapolate=False)
     s = assemble_car_scheme(leg, g.grid)
     ht = g.grid.spacing[2]
     gg = np.where(s.unknown[:, :, None], g.g, s.initial())
     beta = _upwind_steering(gg, 2.0, ht)
-    h = solve_car(leg, cells, nt, turn_drift=beta, tol=1e-11)
+    h = solve_car(leg, cells, nt, turn_drift=beta, tol=1e-11, extrapolate=False)
     assert h.meta["closed_loop"] is True
     # solver error ≤ (max expected steps) × residual: well below 1e-6 here
     assert np.all(h.g[s.unknown] >= g.g[s.unknown] - 1e-6)
@@ -296,7 +296,8 @@ def test_closed_loop_steering_helps_and_tends_to_open_loop():
     # the saturated optimal law: h_B → g linearly as the bound B → 0
     gaps = []
     for bound in (0.02, 0.01):
-        hb = solve_car(leg, cells, nt, turn_drift=saturated_turn_drift(g, bound), tol=1e-11)
+        hb = solve_car(leg, cells, nt, turn_drift=saturated_turn_drift(g, bound), tol=1e-11,
+                       extrapolate=False)
         gaps.append(np.abs(hb.g - g.g)[s.unknown].max())
     assert 0.0 < gaps[1] < gaps[0] < 0.05
     assert abs(gaps[1] / gaps[0] - 0.5) <= 0.1  # h_B − g = B·w + O(B²)
@@ -314,11 +315,26 @@ def test_callable_turn_drift_equals_node_array():
     assert np.abs(a.g - b.g).max() <= 1e-7
 
 
-def test_extrapolated_table_is_valid():
-    t = extrapolate_car(leg_of(1.0), 64, 16)
-    assert t.g.min() >= 0.0 and t.g.max() <= 1.0
-    assert t.grid.shape[0] == 33 and np.all(np.isfinite(t.control))
-    assert abs(sum(t.meta["weights"]) - 1.0) < 1e-12
+def test_extrapolated_table_is_valid_and_limited():
+    # g* = g_h + (g_h − g_2h), limited to [g_h/2, (1 + g_h)/2]: 0 ≤ g* ≤ 1, g* = 1 in Ḡ,
+    # exactly 2 g_h − g_2h at the shared nodes where the limiter is inactive
+    leg = leg_of(1.0)
+    ex = solve_car(leg, 64, 16)
+    plain = solve_car(leg, 64, 16, extrapolate=False)
+    coarse = solve_car(leg, 32, 16, extrapolate=False)
+    assert ex.meta["extrapolated"] is True and plain.meta["extrapolated"] is False
+    assert ex.g.min() >= 0.0 and ex.g.max() <= 1.0 and np.all(np.isfinite(ex.control))
+    s = assemble_car_scheme(leg, ex.grid)
+    u = s.unknown
+    assert np.all(ex.g[u] >= 0.5 * plain.g[u] - 1e-15)
+    assert np.all(ex.g[u] <= 0.5 * (1.0 + plain.g[u]) + 1e-15)
+    assert np.all(ex.g[~u & (s.fixed == 1.0)] == 1.0)
+    shared = u[::2, ::2]
+    gh, g2h, gs = plain.g[::2, ::2][shared], coarse.g[shared], ex.g[::2, ::2][shared]
+    rich = 2.0 * gh - g2h
+    free = (rich > 0.5 * gh) & (rich < 0.5 * (1.0 + gh))
+    assert free.mean() > 0.5  # the limiter binds mostly where g ≈ 0 (facing a wall)
+    assert np.abs(gs[free] - rich[free]).max() <= 1e-7
 
 
 def test_subsampled_table_keeps_fine_node_values(table_k1):

@@ -39,8 +39,16 @@ __all__ = [
     "default_catalog",
     "geometry_key",
     "nearest_kappa",
+    "kappa_close_enough",
+    "KAPPA_TOLERANCE",
     "build_table",
 ]
+
+#: Largest |log κ_table − log κ_leg| at which a catalog table stands in for the leg's own.
+#: Measured (docs/car.md, "κ tolerance"): over p = 4 shapes b ∈ {1, 0.3} and κ ∈ {0.05,
+#: 0.5, 5} at 128²×64, max |g(κ e^δ) − g(κ)| over the nodes of D \ G is ≤ 0.33 |δ|, so
+#: δ ≤ 0.01 keeps the κ mismatch below 0.0033, the accuracy the tables aim for.
+KAPPA_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -121,6 +129,14 @@ def nearest_kappa(candidates: Iterable[float], kappa: float) -> tuple[float, flo
     _log.debug("nearest κ to %.4g among %s: %g (ratio %.3g)", kappa,
                ", ".join(f"{k:g}" for k in sorted(cands)), best, best / kappa)
     return best, best / kappa
+
+
+def kappa_close_enough(kappa_table: float, kappa_leg: float,
+                       tolerance: float = KAPPA_TOLERANCE) -> bool:
+    """Whether a table at κ_table may serve a leg at κ_leg: |log κ_table − log κ_leg| ≤ tol."""
+    if not (kappa_table > 0 and kappa_leg > 0):
+        raise ValueError("kappa must be > 0")
+    return abs(math.log(kappa_table) - math.log(kappa_leg)) <= tolerance
 
 
 def build_table(spec: TableSpec, **options) -> Table:

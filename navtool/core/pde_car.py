@@ -18,24 +18,23 @@ controller (docs/design.md §2).
 
 :func:`solve_car` discretises with the monotone Markov chain of
 :mod:`navtool.core.pde_car_scheme` (each heading split between its two bracketing
-lattice directions, 16 by default; boundary crossings at their true positions) and
-solves it with :mod:`navtool.core.pde_car_solvers` (BiCGStab preconditioned by a
-multigrid V-cycle with line Gauss–Seidel smoothing, by default), after a
-nested-iteration start from the grid 2h whose difference from the fine solution is the
-error estimate.
+lattice directions, 48 by default; boundary crossings at their true positions) and
+solves it with :mod:`navtool.core.pde_car_solvers` (by κ: line Gauss–Seidel, multigrid
+V-cycles or BiCGStab preconditioned by a V-cycle, all with line Gauss–Seidel
+smoothing), by nested iteration: every grid of the hierarchy h, 2h, 4h, ... is solved to
+the tolerance, coarsest first, each started from the next coarser solution.
 
-Accuracy, measured against Monte Carlo (κ = 1, p = 4, semi-axes (1, 0.6), goal r = 0.15
-at (0.6, 0), 22 states towards/across/away from the goal and near the walls, 20 000
-paths each, half-widths ≤ 0.007, n_θ = 64): max |g − p̂| = 0.025, 0.013, 0.0075 at 64,
-128, 256 cells with 16 directions (first order at the worst states); the classical
-4-direction upwind scheme is at 0.036 on 256 cells and converges at an observed order
-≈ ½ (its crosswind diffusion smears the paths that graze ∂G and ∂D, where g is
-discontinuous in the degenerate problem). ``meta['error_estimate']`` is the 90th
-percentile over the unknown nodes of |g_h − g_2h| / (2^{1/2} − 1), the Richardson bound
-for an order-½ error, conservative for first order (0.0082 at 256 cells in the case
-above, vs the measured max 0.0075); ``error_estimate_max`` is dominated by the
-discontinuities at ∂D and is not a pointwise error. :func:`extrapolate_car` gives a
-two-grid Richardson table.
+The chain is first order in h. The returned table is, by default, the two-grid
+Richardson extrapolation g* = g_h + (g_h − g_2h) (the grid 2h's solution comes free
+from the nested iteration; the correction is interpolated bilinearly to the nodes the
+grids do not share), limited to g_h/2 ≤ g* ≤ (1 + g_h)/2, which keeps 0 ≤ g* ≤ 1,
+g* = 0 and 1 exactly where the monotone solution is, and log g* within log 2 of
+log g_h. Measured against an independent Feynman–Kac estimate (tests/
+car_fk_reference.py) at 20 grid-node states per case away from the goal: docs/car.md,
+"Tables and solver". ``meta['error_estimate']`` is the 90th percentile over the unknown
+nodes of the grid 2h of |g_h − g_2h| / (2^{1/2} − 1), the Richardson bound for an
+order-½ error (conservative where the order is 1); ``error_estimate_max`` is dominated
+by the discontinuities at ∂D and ∂G and is not a pointwise error.
 """
 
 from __future__ import annotations
@@ -51,13 +50,12 @@ from navtool.core.pde_car_scheme import DEFAULT_DIRECTIONS, CarScheme, assemble_
 from navtool.core.pde_car_solvers import build_hierarchy, solve_scheme
 from navtool.core.tables import CanonicalLeg, Table
 
-__all__ = [
-    "solve_car", "extrapolate_car", "subsample_car_table", "car_control", "saturated_turn_drift",
-]
+__all__ = ["solve_car", "subsample_car_table", "car_control", "saturated_turn_drift"]
 
 SCHEME = ("Kushner-Dupuis upwind Markov chain: transport split between the two "
-          "bracketing lattice directions, theta central, turn drift upwind, boundary "
-          "crossings at true positions")
+          "bracketing of 48 lattice directions, theta central, turn drift upwind, boundary "
+          "crossings at true positions; two-grid Richardson table, limited to "
+          "[g_h/2, (1+g_h)/2] (v2)")
 _ORDER_HALF = 1.0 / (np.sqrt(2.0) - 1.0)  # Richardson factor for an order-½ error
 _TINY = 1e-300
 
@@ -154,7 +152,7 @@ def solve_car(
     tol: float = 1e-8,
     method: str = "auto",
     directions: int = DEFAULT_DIRECTIONS,
-    extrapolate: bool = False,
+    extrapolate: bool = True,
 ) -> Table:
     """Solve the car's success PDE on a canonical leg and return the table.
 
@@ -177,12 +175,12 @@ def solve_car(
     method
         ``"auto"`` (by κ: Gauss–Seidel for κ ≥ 1, multigrid for κ ≥ 0.25, else
         BiCGStab, falling back to BiCGStab), ``"bicgstab"``, ``"multigrid"``,
-        ``"gauss-seidel"`` or ``"direct"``.
+        ``"mr-multigrid"``, ``"gauss-seidel"`` or ``"direct"``.
     directions
-        Transport directions of the chain (4: the classical axis upwind scheme; 16, the
+        Transport directions of the chain (4: the classical axis upwind scheme; 48, the
         default: each heading split between its two bracketing lattice directions of
-        max-norm ≤ 2, which cuts the crosswind numerical diffusion; see
-        :func:`navtool.core.pde_car_scheme.heading_stencil`).
+        max-norm ≤ 4, which cuts the crosswind numerical diffusion; 8, 16, 32, 80, 96,
+        144, 176 also; see :func:`navtool.core.pde_car_scheme.lattice_directions`).
     extrapolate
         Return the two-grid Richardson table g* = g_h + (g_h − g_2h) (limited, see
         :func:`_richardson`) from the nested solve's grid 2h, at no extra cost.
@@ -193,8 +191,8 @@ def solve_car(
         ``g`` (0 ≤ g ≤ 1; 1 in Ḡ; outside D extended from inside), ``control`` of shape
         ``(1, nx, ny, nθ)`` = ∂θ log g (canonical; ω* = σ² ∂θ log g), and ``meta`` with
         scheme, solver, residual, iterations, sweeps, cells, heading_cells, kappa,
-        error_estimate (order-½ two-grid bound, see the module docstring),
-        error_estimate_method, seconds, closed_loop.
+        directions, extrapolated, error_estimate (order-½ two-grid bound, see the
+        module docstring), error_estimate_method, seconds, closed_loop.
 
     Raises
     ------
@@ -246,58 +244,6 @@ def solve_car(
         "closed_loop": turn_drift is not None,
     }
     return Table(leg, grid, g, control, meta)
-
-
-def extrapolate_car(
-    leg: CanonicalLeg, cells: int, heading_cells: int, *, tol: float = 1e-8,
-    method: str = "auto", directions: int = DEFAULT_DIRECTIONS,
-) -> Table:
-    """Two-grid Richardson extrapolation of the open-loop g for a first-order error.
-
-    Solves on the nested grids h and 2h (same headings) and returns, on the nodes of
-    the 2h grid (``cells/2`` cells), g* = clip(2 g_h − g_2h, 0, 1) (the error term A h
-    cancels), with the control recomputed from g*. ``meta['error_estimate']`` is the
-    90th percentile of |g* − g_h| over the unknown nodes (the correction applied).
-    Where the error is not first order (near the discontinuities of g at ∂D and ∂G)
-    the correction is not an improvement; the clip keeps the table valid.
-    """
-    _check_leg(leg)
-    if cells % 4:
-        raise ValueError("extrapolate_car needs cells divisible by 4")
-    t0 = time.perf_counter()
-    sols = []
-    for c in (cells, cells // 2):
-        grid = car_grid(leg, c, heading_cells)
-        s = assemble_car_scheme(leg, grid, directions=directions)
-        r = solve_scheme(leg, s, tol=tol, method=method)
-        sols.append((grid, s, r))
-    grid2, s2, r2 = sols[1]
-    g1 = sols[0][2].g[::2, ::2, :]
-    gs = np.clip(2.0 * g1 - r2.g, 0.0, 1.0)
-    gs = np.where(s2.unknown[:, :, None], gs, s2.initial())
-    corr = np.abs(gs - g1)[s2.unknown]
-    control = car_control(grid2, gs)
-    gs, control = _extend(s2, gs, control)
-    meta = {
-        "scheme": SCHEME + "; two-grid first-order Richardson extrapolation",
-        "solver": sols[0][2].solver,
-        "method": method,
-        "residual": max(float(r.residual) for _, _, r in sols),
-        "tol": float(tol),
-        "iterations": sum(int(r.iterations) for _, _, r in sols),
-        "sweeps": sum(int(r.sweeps) for _, _, r in sols),
-        "cells": int(cells // 2),
-        "solve_cells": [int(cells), int(cells // 2)],
-        "heading_cells": int(heading_cells),
-        "kappa": float(leg.kappa),
-        "directions": int(directions),
-        "weights": [2.0, -1.0],
-        "error_estimate": float(np.quantile(corr, 0.9)),
-        "error_estimate_method": "|g* - g_h| (correction applied), 90th percentile",
-        "seconds": time.perf_counter() - t0,
-        "closed_loop": False,
-    }
-    return Table(leg, grid2, gs, control, meta)
 
 
 def subsample_car_table(table: Table, factor: int = 2, heading_factor: int = 1) -> Table:

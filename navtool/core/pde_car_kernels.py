@@ -88,7 +88,7 @@ def _turn(base, inv_ht, bt):
     return base, base - bt * inv_ht
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _factor(lo, up, cp, inv_den, z):
     """Factorise the cyclic system x_k − lo_k x_{k−1} − up_k x_{k+1} (indices mod n).
 
@@ -128,7 +128,7 @@ def _solve_factored(lo, cp, inv_den, z, a0, den_sm, rhs, out):
         out[k] -= fact * z[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def regular_line_factor(hr, base):
     """Shared data of the open-loop lines without crossings.
 
@@ -153,7 +153,7 @@ def regular_line_factor(hr, base):
     return F, a0, den_sm
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
     """One line Gauss–Seidel sweep in place (order ``dir_i``, ``dir_j`` = ±1).
 
@@ -215,7 +215,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
                 gf[b + k] = sol[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def apply_operator(g, chain, reg, out):
     """Compute out = (I − P) g on unknown nodes, 0 on fixed nodes."""
     unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
@@ -262,7 +262,7 @@ def apply_operator(g, chain, reg, out):
                     of[b + k] = v
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def residual(g, rhs, chain, reg, out, rhs_is_b):
     """Compute out = rhs − (I − P) g on unknown nodes, 0 on fixed nodes; returns ‖out‖².
 
@@ -304,7 +304,7 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def dot_b(v, chain):
     """Σ b·v over the nodes (b formed on the fly; 0 on regular and fixed nodes)."""
     unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
@@ -325,7 +325,7 @@ def dot_b(v, chain):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def boundary_rhs(chain, out):
     """The one-step probability b of jumping onto ∂G (0 at fixed and regular nodes)."""
     unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
@@ -345,7 +345,7 @@ def boundary_rhs(chain, out):
                                       hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _line_rates(chain, i, j, out):
     """out[k] = d at node (i, j, k) (an unknown node), computed from the rates."""
     unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
@@ -359,7 +359,7 @@ def _line_rates(chain, i, j, out):
                         hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[5]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def total_rates(chain, reg, out):
     """out[i, j, k] = d, the total jump rate (1 at fixed nodes)."""
     unknown, regular, closed = chain[0], chain[1], chain[11]
@@ -380,7 +380,7 @@ def total_rates(chain, reg, out):
                     out[i, j, k] = line[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def restrict(fine, chain_f, reg_f, chain_c, out):
     """Full weighting of d_f·fine onto the coarse grid, divided by d_c (unknowns only).
 
@@ -424,7 +424,7 @@ def restrict(fine, chain_f, reg_f, chain_c, out):
                 out[ic, jc, k] = acc[k] / dc[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def prolong_add(coarse, unknown_f, fine):
     """Add to fine the bilinear interpolation of coarse (nested nodes 2h → h), unknowns only."""
     nxf, nyf, nt = fine.shape
@@ -442,7 +442,7 @@ def prolong_add(coarse, unknown_f, fine):
                 )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def log_derivative(g, inv_2ht, floor, out):
     """out[i, j, k] = (log g_{k+1} − log g_{k−1}) · inv_2ht (periodic k), g floored."""
     nx, ny, nt = g.shape
@@ -457,7 +457,7 @@ def log_derivative(g, inv_2ht, floor, out):
                 out[i, j, k] = (lg[kp] - lg[km]) * inv_2ht
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def dot(a, b):
     """Σ a·b over all entries (serial, so the sum is reproducible)."""
     af = a.reshape(-1)
@@ -468,7 +468,7 @@ def dot(a, b):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def krylov_direction(p, r, v, beta, omega):
     """Set p ← r + β (p − ω v) (BiCGStab's search direction), in place."""
     pf = p.reshape(-1)
@@ -478,7 +478,7 @@ def krylov_direction(p, r, v, beta, omega):
         pf[n] = rf[n] + beta * (pf[n] - omega * vf[n])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def krylov_update(x, u, r, w, a):
     """Set x ← x + a u and r ← r − a w, in place; returns ‖r‖² after the update."""
     xf = x.reshape(-1)
@@ -494,7 +494,7 @@ def krylov_update(x, u, r, w, a):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def copy_lines(field, src_i, src_j, where):
     """field[i, j, :] ← field[src_i[i, j], src_j[i, j], :] where ``where[i, j]``, in place.
 

@@ -24,9 +24,12 @@ split between the two lattice directions that bracket it, e_θ = α v₁ + β v�
 so that g = Σ (a/d) g_target with d the total rate (transition probabilities a/d ≥ 0:
 0 ≤ g ≤ 1 and a discrete maximum principle). With ``directions = 4`` (v ∈ {±e_x, ±e_y})
 this is the classical upwind scheme, whose crosswind numerical diffusion
-κh|cos θ sin θ|(|cos θ| + |sin θ|) smears the paths that graze ∂G and ∂D; with 16
-directions (max-norm ≤ 2, the default) the crosswind diffusion vanishes on 16 headings
-and is several times smaller between them (measured errors: :mod:`navtool.core.pde_car`).
+κh|cos θ sin θ|(|cos θ| + |sin θ|) smears the paths that graze ∂G and ∂D. Splitting
+between bracketing directions of a richer lattice (all primitive vectors of max-norm
+≤ M) shrinks the crosswind part: it vanishes on the lattice headings and is of order
+κh·|v|·sin²(gap) between them; the along-track part grows with |v| but only shifts
+arrival times. 48 directions (M = 4) is the default, 16 (M = 2) the previous one
+(measured errors: :mod:`navtool.core.pde_car`, docs/car.md).
 
 Here s ∈ (0, 1] is the fraction of the segment p → p + h v at which it first meets ∂D
 (value 0) or ∂G (value 1): the chain then jumps to that boundary point, at its true
@@ -38,8 +41,9 @@ Storage is compact (what makes a 128²×64 solve fit in a few arrays): the rates
 regular step depend on the heading only, so the scheme keeps them per heading
 (``heading_rate``), the crossing fractions and boundary values per lattice direction
 for the spatial nodes near ∂D and ∂G only (``fraction``, ``boundary_value``, rows
-indexed by ``crossing_row``), and the turn drift β per node (closed loop only). The compiled kernels (:mod:`navtool.core.pde_car_kernels`) form the
-transition probabilities of a node on the fly; :func:`transition_probabilities` gives
+indexed by ``crossing_row``), and the turn drift β per node (closed loop only). The
+compiled kernels (:mod:`navtool.core.pde_car_kernels`) form the transition
+probabilities of a node on the fly; :func:`transition_probabilities` gives
 them as full arrays (tests, the sparse matrix of :func:`scheme_matrix`).
 
 Unknown nodes are the nodes in D \ Ḡ; the other nodes carry fixed values (1 in Ḡ,
@@ -64,7 +68,7 @@ __all__ = [
 ]
 
 _AXIS_TOL = 1e-12
-DEFAULT_DIRECTIONS = 16
+DEFAULT_DIRECTIONS = 48
 _MIN_FRACTION = 1e-6
 
 

@@ -29,7 +29,13 @@ from navtool.core.tables import CanonicalLeg, Table
 from navtool.errors import TableError
 from navtool.io.table_file import load_table, save_table
 
-__all__ = ["cache_dir", "spec_key", "solved_table", "solve_spec"]
+__all__ = ["cache_dir", "spec_key", "solved_table", "solve_spec", "car_table_for",
+           "CAR_CELLS", "CAR_HEADING_CELLS"]
+
+#: The grid of a car table solved at a leg's own κ (plan time): 128²×64, ≤ 1.5 s here
+#: at every κ in [0.05, 5] (benchmarks/bench_pde_car.py).
+CAR_CELLS = 128
+CAR_HEADING_CELLS = 64
 
 log = logging.getLogger(__name__)
 
@@ -132,3 +138,51 @@ def solved_table(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
                          f"{expected_sha256[:12]}… (made by another solver version? "
                          f"re-plan)", file=str(path))
     return table, hit
+
+
+def car_table_for(catalog, shape: CanonicalLeg, kappa: float, *,
+                  tolerance: float | None = None, cells: int = CAR_CELLS,
+                  heading_cells: int = CAR_HEADING_CELLS) -> tuple[Table, str]:
+    """The car table for a leg of geometry ``shape`` at its own κ.
+
+    The catalog's table of that geometry at the nearest κ when |log κ_table − log κ| ≤
+    ``tolerance`` (default :data:`navtool.core.catalog.KAPPA_TOLERANCE`, measured in
+    docs/car.md), else the table solved at κ itself on ``cells`` × ``heading_cells``
+    (from the table cache, or solved now and cached; :func:`solved_table`).
+
+    Parameters
+    ----------
+    catalog
+        A :class:`navtool.io.catalog_file.Catalog`, or None (always solve).
+    shape
+        A car leg of the catalog's geometry (its κ is ignored).
+    kappa
+        The leg's κ = v/(σ² ℓ).
+
+    Returns
+    -------
+    table, source
+        The table, and ``"catalog"``, ``"cache"`` or ``"solved"``. A solved table's
+        ``meta['spec_key']`` and ``content_sha256()`` identify it for a plan.
+    """
+    from dataclasses import replace
+
+    from navtool.core.catalog import KAPPA_TOLERANCE, kappa_close_enough
+
+    if shape.model != "dubins":
+        raise ValueError("car_table_for needs a car leg")
+    if not kappa > 0:
+        raise ValueError("kappa must be > 0")
+    tol = KAPPA_TOLERANCE if tolerance is None else float(tolerance)
+    if catalog is not None:
+        try:
+            entry, _ = catalog.select(shape, kappa)
+        except TableError:
+            entry = None
+        if entry is not None and kappa_close_enough(entry.leg.kappa, kappa, tol):
+            log.info("car table for κ = %.4g: catalog %s (κ = %g, within %g in log κ)",
+                     kappa, entry.id, entry.leg.kappa, tol)
+            return catalog.load(entry.id), "catalog"
+    leg = replace(shape, kappa=float(kappa))
+    table, hit = solved_table(leg, cells, heading_cells)
+    return table, "cache" if hit else "solved"
