@@ -14,8 +14,16 @@ from pathlib import Path
 
 import click
 
-from navtool.cli.common import console, err_console, print_json, progress_bar, quiet
+from navtool.cli.common import (
+    console,
+    err_console,
+    print_json,
+    progress_bar,
+    quiet,
+    safe_text,
+)
 from navtool.cli.options import json_option, plot_option, tables_option
+from navtool.io.limits import DT_RANGE
 
 __all__ = ["certify", "EXIT_FAIL", "EXIT_UNDECIDED"]
 
@@ -29,18 +37,17 @@ _RESUMED = ("seed", "confidence", "require", "dt", "composable")
 def _probability(ctx, param, value):
     if value is None:
         return None
-    if not 0.0 < value < 1.0:
+    if not 0.0 < value < 1.0:  # NaN fails too
         raise click.BadParameter("expected a probability strictly between 0 and 1")
     return value
 
 
 def _step(ctx, param, value):
-    import math
-
     if value is None:
         return None
-    if not (math.isfinite(value) and 1e-9 <= value <= 10.0):
-        raise click.BadParameter("expected a step between 1e-9 and 10 seconds")
+    lo, hi = DT_RANGE
+    if not lo <= value <= hi:  # NaN and ±inf fail too
+        raise click.BadParameter(f"expected a step from {lo:g} to {hi:g} seconds, got {value}")
     return value
 
 
@@ -82,6 +89,7 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
     import navtool
     from navtool.api import resume_settings
     from navtool.io.certificate_file import checkpoint_path
+    from navtool.io.outputs import check_output
 
     the_plan = navtool.Plan.from_file(plan)
     if resume is not None:
@@ -99,6 +107,9 @@ def certify(ctx: click.Context, plan: Path, paths: int, seed: int, output: Path 
             output = Path(stored["output"] or resume)
     out = output or Path(plan.name.removesuffix(".json").removesuffix(".plan")
                          + ".certificate.json")
+    check_output(out, option="-o", inputs=[plan])
+    if plot is not None:
+        check_output(plot, option="--plot", inputs=[plan], others=[out], image=True)
     show = not quiet() and not as_json
     cp = checkpoint_path(out)
     try:
@@ -191,5 +202,5 @@ def _print(doc: dict, out: Path, plot: Path | None) -> None:
         style = {"PASS": "bold green", "FAIL": "bold red"}.get(verdict, "bold yellow")
         c.print(f"requirement P ≥ {m['required']}: [{style}]{verdict}[/] "
                 f"({m['paths']} paths)")
-    err_console().print(f"wrote {out}" + (f" and {plot}" if plot else ""), markup=False,
+    err_console().print(f"wrote {safe_text(out)}" + (f" and {safe_text(plot)}" if plot else ""),
                         highlight=False)

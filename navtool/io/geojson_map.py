@@ -37,7 +37,6 @@ are metres in that frame.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,20 +203,11 @@ def load_geojson_map(path: str | Path, *, origin: tuple[float, float] | None = N
         invalid polygons (named by feature index), lon/lat out of range or spanning
         more than :data:`MAX_LONLAT_EXTENT`.
     """
+    from navtool.io.reading import parse_json, read_capped
+
     path = Path(path)
-    try:
-        if path.stat().st_size > _MAX_BYTES:
-            raise _fail(path, None, f"larger than {_MAX_BYTES // 2**20} MB")
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read GeoJSON file: {exc.strerror or exc}",
-                         file=str(path)) from None
-    except UnicodeDecodeError:
-        raise _fail(path, None, "not UTF-8 text") from None
-    except (json.JSONDecodeError, RecursionError) as exc:
-        where = f" (line {exc.lineno}: {exc.msg})" if isinstance(exc, json.JSONDecodeError) \
-            else ""
-        raise _fail(path, None, f"not valid JSON{where}") from None
+    # a regular file, read with a cap; strict JSON (docs/hostile-input.md)
+    doc = parse_json(read_capped(path, "GeoJSON map", _MAX_BYTES), path, "GeoJSON map")
     if not isinstance(doc, dict) or doc.get("type") not in ("FeatureCollection", "Feature"):
         raise _fail(path, "type", "expected a GeoJSON FeatureCollection or Feature")
     crs = _crs(path, doc.get("crs"))

@@ -54,13 +54,17 @@ def _luma(rgb: np.ndarray) -> np.ndarray:
     return ((306 * r + 601 * g + 117 * b) >> 10).astype(np.uint16)
 
 
-def read_map_image(path: str | Path) -> tuple[np.ndarray, int, np.ndarray | None]:
+def read_map_image(path: str | Path, max_cells: int | None = None
+                   ) -> tuple[np.ndarray, int, np.ndarray | None]:
     """Read a map image as gray values and alpha.
 
     Parameters
     ----------
     path
         A PNG, BMP, GIF, TIFF or JPEG file (by suffix, see :data:`IMAGE_SUFFIXES`).
+    max_cells
+        The map-cell budget (``navtool plan --max-map-cells``), checked on the image's
+        size before its pixels are decoded.
 
     Returns
     -------
@@ -94,6 +98,11 @@ def read_map_image(path: str | Path) -> tuple[np.ndarray, int, np.ndarray | None
                 if w < 1 or h < 1 or w * h > MAX_IMAGE_PIXELS:
                     raise FormatError(f"image of {w}x{h} pixels; expected 1 to "
                                       f"{MAX_IMAGE_PIXELS:,} pixels", file=str(path))
+                if max_cells is not None:
+                    from navtool.io.limits import Limits
+
+                    Limits(max_map_cells=max_cells).check_map_cells(
+                        h, w, file=str(path), field="header")
                 im.seek(0)
                 im.load()
                 mode = im.mode
@@ -130,7 +139,7 @@ def read_map_image(path: str | Path) -> tuple[np.ndarray, int, np.ndarray | None
 
 
 def classify_map_image(path: str | Path, mode: str, negate: bool, occupied_thresh: float,
-                       free_thresh: float) -> np.ndarray:
+                       free_thresh: float, max_cells: int | None = None) -> np.ndarray:
     """Occupancy values of an image, row 0 the top row (module docstring).
 
     Returns
@@ -140,7 +149,7 @@ def classify_map_image(path: str | Path, mode: str, negate: bool, occupied_thres
     """
     from navtool.io.maps import UNKNOWN, _classify_nav2
 
-    gray, maxval, alpha = read_map_image(path)
+    gray, maxval, alpha = read_map_image(path, max_cells)
     cells = _classify_nav2(gray, maxval, mode, negate, occupied_thresh, free_thresh)
     if alpha is not None and mode != "raw":
         cells[alpha < 255] = UNKNOWN
