@@ -5,14 +5,16 @@
   two-grid Richardson) on the canonical leg p = 4, semi-axes (1, 1), goal r = 0.15 at
   (0.55, 0), for κ ∈ {0.05, 0.15, 0.5, 1.5, 5}; also 256²×64 (the catalog's solve grid)
   at κ ∈ {0.05, 0.5, 5}. Every case runs in a fresh child process: ``seconds`` is the
-  solve after the compiled kernels are loaded (a 16-cell solve at the same κ), and
-  ``peak_rss_mb`` the child's maximum resident set (Python, numpy, scipy, numba and the
-  solve). Beside it, in the same run and on the same 128²×64 matrix, scipy's ILU
+  solve's wall time after the compiled kernels are loaded (a 16-cell solve at the same
+  κ), ``cpu_seconds`` its CPU time (the solve is single-threaded, so this is what it
+  takes on an idle core: the machine is shared, ``load_average_1min`` says how busy it
+  was), and ``peak_rss_mb`` the child's maximum resident set (Python, numpy, scipy,
+  numba and the solve). Beside it, in the same run and on the same 128²×64 matrix, scipy's ILU
   (spilu, drop 1e-4, fill 10) + BiCGStab in its own child with a hard time cap.
 * **accuracy** — shapes (1, 1) and (1, 0.3), κ ∈ {0.05, 5}: g at the 20 states of
   ``tests/car_fk_reference.lattice_states`` (grid nodes ≥ 3 goal radii from the goal
   centre, a pilot estimate of g in [0.03, 0.97]) against that module's Feynman–Kac
-  estimate with 250 000 paths each (Clopper–Pearson 95% half-width ≤ 0.002), for
+  estimate with 10⁶ paths each (Clopper–Pearson 95% half-width ≤ 0.001), for
   grids 64²×32 … 256²×64 (and 512²×128 at κ = 5), extrapolated (the default) and not.
   The tests (tests/test_car_accuracy.py) use the same states and seeds.
 * **kappa_tolerance** — max |g(κ e^δ) − g(κ)| over the nodes of D \\ G (and over the
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
+import os
 import resource
 import sys
 import time
@@ -40,7 +43,7 @@ ILU_CAP_SECONDS = 20.0
 ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
 ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
 ACCURACY_FINE = {5.0: ((512, 128),)}
-FK_PATHS = 250_000
+FK_PATHS = 1_000_000
 STATES = 20
 TOL_DELTAS = (0.01, 0.03, 0.1)
 
@@ -65,12 +68,14 @@ def _navtool_case(kappa, cells, nt, queue):
     from navtool.core.pde_car import solve_car
 
     solve_car(_leg(kappa), 16, 8)  # load the compiled kernels of this κ's solver path
-    t0 = time.perf_counter()
+    load = os.getloadavg()[0]
+    t0, c0 = time.perf_counter(), time.process_time()
     table = solve_car(_leg(kappa), cells, nt)
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     m = table.meta
     queue.put({
-        "seconds": seconds, "solver": m["solver"], "iterations": m["iterations"],
+        "seconds": seconds, "cpu_seconds": cpu, "load_average_1min": load,
+        "solver": m["solver"], "iterations": m["iterations"],
         "residual": m["residual"], "directions": m["directions"],
         "extrapolated": m["extrapolated"], "error_estimate": m["error_estimate"],
         "nodes": int(table.g.size),
@@ -230,12 +235,12 @@ def summary(result: dict) -> list[tuple[str, object]]:
     rows = []
     for r in result["rows"]:
         name = f"{r['cells']}²×{r['heading_cells']} κ={r['kappa']:g}"
-        value = f"{r['seconds']:.2f} / {r['peak_rss_mb']:.0f}"
+        value = f"{r['cpu_seconds']:.2f} / {r['peak_rss_mb']:.0f}"
         ilu = r.get("ilu_bicgstab")
         if ilu is not None:
             value += (f" (scipy ILU+BiCGStab {ilu['seconds']:.1f} s)"
                       if ilu.get("status") == "ok" else f" (scipy ILU+BiCGStab: {ilu['status']})")
-        rows.append((f"car solve {name} [s] / peak RSS MB", value))
+        rows.append((f"car solve {name}: CPU s / peak RSS MB", value))
     for a in result.get("accuracy", []):
         best = ", ".join(f"{g} {v['max_abs_error']:.4f}" for g, v in a["grids"].items()
                          if not g.endswith("plain") and not g.startswith(("64x", "128x32")))
