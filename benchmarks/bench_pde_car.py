@@ -15,7 +15,8 @@
   ``tests/car_fk_reference.lattice_states`` (grid nodes ≥ 3 goal radii from the goal
   centre, a pilot estimate of g in [0.03, 0.97]) against that module's Feynman–Kac
   estimate with 10⁶ paths each (Clopper–Pearson 95% half-width ≤ 0.001), for
-  grids 64²×32 … 256²×64 (and 512²×128 at κ = 5), extrapolated (the default) and not.
+  grids 64²×32 … 256²×64 (and 512²×128 at κ = 5), extrapolated (the default) and not,
+  and the previous 16-direction chain at 128²×64 and 256²×64.
   The tests (tests/test_car_accuracy.py) use the same states and seeds.
 * **kappa_tolerance** — max |g(κ e^δ) − g(κ)| over the nodes of D \\ G (and over the
   nodes ≥ 3 goal radii from the goal) at 128²×64, δ ∈ {0.01, 0.03, 0.1}.
@@ -43,6 +44,7 @@ ILU_CAP_SECONDS = 20.0
 ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
 ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
 ACCURACY_FINE = {5.0: ((512, 128),)}
+ACCURACY_D16 = ((128, 64), (256, 64))  # the previous 16-direction chain, for comparison
 FK_PATHS = 1_000_000
 STATES = 20
 TOL_DELTAS = (0.01, 0.03, 0.1)
@@ -177,20 +179,20 @@ def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
            "fk_paths": paths, "fk_dt": reference_dt(kappa), "fk_running": int(running.sum()),
            "fk_halfwidth_max": float(np.max((hi - lo) / 2)), "fk_seconds": fk_seconds,
            "grids": {}}
-    for cells, nt in grids:
-        for extrapolate in (True, False):
-            t0 = time.perf_counter()
-            table = solve_car(leg, cells, nt, extrapolate=extrapolate)
-            seconds = time.perf_counter() - t0
-            err = table.evaluate(states)[0] - p
-            name = f"{cells}x{nt}" + ("" if extrapolate else " plain")
-            out["grids"][name] = {"max_abs_error": float(np.abs(err).max()),
-                                  "rms_error": float(np.sqrt(np.mean(err**2))),
-                                  "errors": err.tolist(), "seconds": seconds}
-        print(json.dumps({"case": [b, kappa], "grid": [cells, nt],
-                          "max": out["grids"][f"{cells}x{nt}"]["max_abs_error"],
-                          "plain": out["grids"][f"{cells}x{nt} plain"]["max_abs_error"]}),
-              flush=True)
+    runs = [(c, nt, 48, ex) for c, nt in grids for ex in (True, False)]
+    runs += [(c, nt, 16, False) for c, nt in ACCURACY_D16]
+    for cells, nt, directions, extrapolate in runs:
+        t0 = time.perf_counter()
+        table = solve_car(leg, cells, nt, extrapolate=extrapolate, directions=directions)
+        seconds = time.perf_counter() - t0
+        err = table.evaluate(states)[0] - p
+        name = (f"{cells}x{nt}" + ("" if extrapolate else " plain")
+                + ("" if directions == 48 else f" d{directions}"))
+        out["grids"][name] = {"max_abs_error": float(np.abs(err).max()),
+                              "rms_error": float(np.sqrt(np.mean(err**2))),
+                              "errors": err.tolist(), "seconds": seconds}
+        print(json.dumps({"case": [b, kappa], "grid": name,
+                          "max": out["grids"][name]["max_abs_error"]}), flush=True)
     return out
 
 
@@ -243,7 +245,7 @@ def summary(result: dict) -> list[tuple[str, object]]:
         rows.append((f"car solve {name}: CPU s / peak RSS MB", value))
     for a in result.get("accuracy", []):
         best = ", ".join(f"{g} {v['max_abs_error']:.4f}" for g, v in a["grids"].items()
-                         if not g.endswith("plain") and not g.startswith(("64x", "128x32")))
+                         if " " not in g and not g.startswith(("64x", "128x32")))
         rows.append((f"car max |g − FK| b={a['b']:g} κ={a['kappa']:g} (20 states, FK ±"
                      f"{a['fk_halfwidth_max']:.4f})", best))
     return rows

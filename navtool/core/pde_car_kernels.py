@@ -15,9 +15,14 @@ step, per-node crossing fractions and boundary values, and the turn drift (close
   r − (I − P) g and the one-step probability b of reaching ∂G;
 * :func:`restrict` and :func:`prolong_add` — full weighting and bilinear interpolation in
   (x, y) between nested grids (2h → h), θ unchanged;
-* :func:`log_derivative` — the control ∂θ log g by central differences.
+* :func:`log_derivative` — the control ∂θ log g by central differences;
+* :func:`dot`, :func:`dot_b`, :func:`krylov_direction`, :func:`krylov_update` — the
+  serial (so reproducible) reductions and fused updates of BiCGStab; :func:`copy_lines`
+  — the extension of a field past ∂D.
 
-Arrays are C-contiguous ``(nx, ny, nθ)`` float64, addressed through flat views (the
+Every kernel releases the GIL (two legs can be solved at once on two threads).
+Arrays are C-contiguous ``(nx, ny, nθ)``, float64 (float32 for the V-cycle's work
+arrays), addressed through flat views (the
 lattice neighbour of heading k is a fixed flat offset); fixed nodes are skipped (their
 rows are identities handled by the caller). ``chain`` is the tuple of
 :func:`chain_arrays`, ``reg`` that of :func:`regular_line_factor`.
@@ -30,7 +35,7 @@ import numpy as np
 
 __all__ = [
     "chain_arrays", "regular_line_factor", "line_sweep", "apply_operator", "residual",
-    "boundary_rhs", "restrict", "prolong_add", "log_derivative", "total_rates", "dot",
+    "boundary_rhs", "restrict", "prolong_add", "log_derivative", "dot",
     "krylov_direction", "krylov_update", "copy_lines", "dot_b",
 ]
 
@@ -357,27 +362,6 @@ def _line_rates(chain, i, j, out):
         ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
         out[k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
                         hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[5]
-
-
-@numba.njit(cache=True, nogil=True)
-def total_rates(chain, reg, out):
-    """out[i, j, k] = d, the total jump rate (1 at fixed nodes)."""
-    unknown, regular, closed = chain[0], chain[1], chain[11]
-    fd = reg[0][6]
-    nx, ny, nt = out.shape
-    line = np.empty(nt)
-    for i in range(nx):
-        for j in range(ny):
-            if not unknown[i, j]:
-                for k in range(nt):
-                    out[i, j, k] = 1.0
-            elif regular[i, j] and not closed:
-                for k in range(nt):
-                    out[i, j, k] = fd[k]
-            else:
-                _line_rates(chain, i, j, line)
-                for k in range(nt):
-                    out[i, j, k] = line[k]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -11,6 +11,8 @@
   the coarsest solved by a sparse LU.
 * ``"bicgstab"`` — BiCGStab preconditioned by one V-cycle: the Krylov method absorbs
   what the rediscretised coarse grids miss; the most robust, fastest at small κ.
+* ``"mr-multigrid"`` — V-cycles each followed by a minimal-residual step length (one
+  extra vector; between multigrid and BiCGStab in cost and robustness).
 * ``"auto"`` — by κ, as measured by benchmarks/bench_pde_car.py: Gauss–Seidel for
   κ ≥ 1, multigrid for 0.25 ≤ κ < 1, BiCGStab below (and BiCGStab from the iterate
   whenever the first choice stalls).
