@@ -5,7 +5,7 @@
   two-grid Richardson) on the canonical leg p = 4, semi-axes (1, 1), goal r = 0.15 at
   (0.55, 0), for κ ∈ {0.05, 0.15, 0.5, 1.5, 5}; also 256²×64 (the catalog's solve grid)
   at κ ∈ {0.05, 0.5, 5}. Every case runs in a fresh child process: ``seconds`` is the
-  solve's wall time after the compiled kernels are loaded (a 16-cell solve at the same
+  solve's wall time after the compiled kernels are loaded (a 32-cell solve at the same
   κ), ``cpu_seconds`` its CPU time (the solve is single-threaded, so this is what it
   takes on an idle core: the machine is shared, ``load_average_1min`` says how busy it
   was), and ``peak_rss_mb`` the child's maximum resident set (Python, numpy, scipy,
@@ -69,7 +69,9 @@ def fk_seed(b: float, kappa: float) -> int:
 def _navtool_case(kappa, cells, nt, queue):
     from navtool.core.pde_car import solve_car
 
-    solve_car(_leg(kappa), 16, 8)  # load the compiled kernels of this κ's solver path
+    # load (or, after a kernel edit, compile) every kernel signature of this κ's solver
+    # path before timing: a 16-cell grid misses two of them (measured), 32 cells do not
+    solve_car(_leg(kappa), 32, 16)
     load = os.getloadavg()[0]
     t0, c0 = time.perf_counter(), time.process_time()
     table = solve_car(_leg(kappa), cells, nt)
