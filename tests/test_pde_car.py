@@ -12,7 +12,6 @@ import scipy.sparse.linalg as spla
 from scipy.stats import beta as beta_dist
 
 from navtool.core.pde_car import (
-    extrapolate_car,
     saturated_turn_drift,
     solve_car,
     subsample_car_table,
@@ -22,6 +21,7 @@ from navtool.core.pde_car_scheme import (
     car_grid,
     heading_stencil,
     scheme_matrix,
+    transition_probabilities,
 )
 from navtool.core.pde_car_solvers import solve_scheme
 from navtool.core.tables import CanonicalLeg
@@ -122,24 +122,40 @@ def test_iterative_solvers_match_direct_solve(method, kappa):
 
 
 def test_cyclic_line_solve_matches_dense_solve():
-    # with the transport couplings removed, one sweep solves each heading line's
-    # periodic tridiagonal system: compare one line with a dense solve
-    leg = leg_of(1.0, b=0.5, r=0.2)
-    grid = car_grid(leg, 16, 10)
-    s = assemble_car_scheme(leg, grid)
-    g = np.zeros(s.shape)
-    rhs = np.where(s.unknown[:, :, None], s.b, 0.0)
-    from navtool.core.pde_car_kernels import line_sweep
+    # the periodic tridiagonal solve of each heading line (Sherman–Morrison + Thomas),
+    # with random rows x_k − lo_k x_{k−1} − up_k x_{k+1} = r_k (lo_k + up_k < 1), and the
+    # shared factorisation of the regular lines, against a dense solve
+    from navtool.core.pde_car_kernels import _factor, _solve_factored, regular_line_factor
 
-    line_sweep(g, rhs, s.p1 * 0, s.p2 * 0, s.pm, s.pp, s.off1, s.off2, s.unknown, 1, 1)
-    i, j = np.argwhere(s.unknown & (s.b[:, :, 0] > 0))[0]
+    rng = np.random.default_rng(5)
+    for n in (4, 7, 64):
+        lo = rng.uniform(0.0, 0.5, n)
+        up = rng.uniform(0.0, 0.5, n) * (1.0 - lo) / 0.5 * 0.999
+        rhs = rng.standard_normal(n)
+        M = np.eye(n)
+        for k in range(n):
+            M[k, (k - 1) % n] -= lo[k]
+            M[k, (k + 1) % n] -= up[k]
+        cp, inv_den, z, out = (np.empty(n) for _ in range(4))
+        a0, den = _factor(lo, up, cp, inv_den, z)
+        _solve_factored(lo, cp, inv_den, z, a0, den, rhs, out)
+        assert np.abs(out - np.linalg.solve(M, rhs)).max() <= 1e-12
+    leg = leg_of(1.0, b=0.5, r=0.2)
+    s = assemble_car_scheme(leg, car_grid(leg, 32, 10), directions=16)
+    F, a0, den = regular_line_factor(s.heading_rate, s.theta_rate)
+    tp = transition_probabilities(s)
+    i, j = np.argwhere(s.regular)[0]
     n = s.shape[2]
     M = np.eye(n)
     for k in range(n):
-        M[k, (k - 1) % n] -= s.pm[i, j, k]
-        M[k, (k + 1) % n] -= s.pp[i, j, k]
-    dense = np.linalg.solve(M, rhs[i, j])
-    assert np.abs(g[i, j] - dense).max() <= 1e-13
+        M[k, (k - 1) % n] -= tp["pm"][i, j, k]
+        M[k, (k + 1) % n] -= tp["pp"][i, j, k]
+    rhs = rng.standard_normal(n)
+    out = np.empty(n)
+    _solve_factored(F[2], F[3], F[4], F[5], a0, den, rhs, out)
+    assert np.abs(out - np.linalg.solve(M, rhs)).max() <= 1e-12
+    assert np.abs(F[0] - tp["p1"][i, j]).max() <= 1e-15
+    assert np.abs(F[1] - tp["p2"][i, j]).max() <= 1e-15
 
 
 @pytest.mark.parametrize("directions", [4, 8, 16, 32])
@@ -229,7 +245,8 @@ def test_observed_order_of_convergence():
     # approach monotone (the chain underestimates: heading noise is smeared in time)
     leg = leg_of(1.0)
     start = np.array([[0.6, 0.3, -np.pi / 2]])
-    vals = [solve_car(leg, c, 32).evaluate(start)[0][0] for c in (64, 128, 256)]
+    vals = [solve_car(leg, c, 32, directions=16, extrapolate=False).evaluate(start)[0][0]
+            for c in (64, 128, 256)]
     d1, d2 = vals[1] - vals[0], vals[2] - vals[1]
     assert d1 > 0 and d2 > 0
     order = np.log2(d1 / d2)
@@ -266,12 +283,12 @@ def _upwind_steering(g, bound, ht):
 def test_closed_loop_steering_helps_and_tends_to_open_loop():
     leg = leg_of(1.0)
     cells, nt = 32, 16
-    g = solve_car(leg, cells, nt, tol=1e-11)
+    g = solve_car(leg, cells, nt, tol=1e-11, extrapolate=False)
     s = assemble_car_scheme(leg, g.grid)
     ht = g.grid.spacing[2]
     gg = np.where(s.unknown[:, :, None], g.g, s.initial())
     beta = _upwind_steering(gg, 2.0, ht)
-    h = solve_car(leg, cells, nt, turn_drift=beta, tol=1e-11)
+    h = solve_car(leg, cells, nt, turn_drift=beta, tol=1e-11, extrapolate=False)
     assert h.meta["closed_loop"] is True
     # solver error ≤ (max expected steps) × residual: well below 1e-6 here
     assert np.all(h.g[s.unknown] >= g.g[s.unknown] - 1e-6)
@@ -279,7 +296,8 @@ def test_closed_loop_steering_helps_and_tends_to_open_loop():
     # the saturated optimal law: h_B → g linearly as the bound B → 0
     gaps = []
     for bound in (0.02, 0.01):
-        hb = solve_car(leg, cells, nt, turn_drift=saturated_turn_drift(g, bound), tol=1e-11)
+        hb = solve_car(leg, cells, nt, turn_drift=saturated_turn_drift(g, bound), tol=1e-11,
+                       extrapolate=False)
         gaps.append(np.abs(hb.g - g.g)[s.unknown].max())
     assert 0.0 < gaps[1] < gaps[0] < 0.05
     assert abs(gaps[1] / gaps[0] - 0.5) <= 0.1  # h_B − g = B·w + O(B²)
@@ -297,11 +315,26 @@ def test_callable_turn_drift_equals_node_array():
     assert np.abs(a.g - b.g).max() <= 1e-7
 
 
-def test_extrapolated_table_is_valid():
-    t = extrapolate_car(leg_of(1.0), 64, 16)
-    assert t.g.min() >= 0.0 and t.g.max() <= 1.0
-    assert t.grid.shape[0] == 33 and np.all(np.isfinite(t.control))
-    assert abs(sum(t.meta["weights"]) - 1.0) < 1e-12
+def test_extrapolated_table_is_valid_and_limited():
+    # g* = g_h + (g_h − g_2h), limited to [g_h/2, (1 + g_h)/2]: 0 ≤ g* ≤ 1, g* = 1 in Ḡ,
+    # exactly 2 g_h − g_2h at the shared nodes where the limiter is inactive
+    leg = leg_of(1.0)
+    ex = solve_car(leg, 64, 16)
+    plain = solve_car(leg, 64, 16, extrapolate=False)
+    coarse = solve_car(leg, 32, 16, extrapolate=False)
+    assert ex.meta["extrapolated"] is True and plain.meta["extrapolated"] is False
+    assert ex.g.min() >= 0.0 and ex.g.max() <= 1.0 and np.all(np.isfinite(ex.control))
+    s = assemble_car_scheme(leg, ex.grid)
+    u = s.unknown
+    assert np.all(ex.g[u] >= 0.5 * plain.g[u] - 1e-15)
+    assert np.all(ex.g[u] <= 0.5 * (1.0 + plain.g[u]) + 1e-15)
+    assert np.all(ex.g[~u & (s.fixed == 1.0)] == 1.0)
+    shared = u[::2, ::2]
+    gh, g2h, gs = plain.g[::2, ::2][shared], coarse.g[shared], ex.g[::2, ::2][shared]
+    rich = 2.0 * gh - g2h
+    free = (rich > 0.5 * gh) & (rich < 0.5 * (1.0 + gh))
+    assert free.mean() > 0.5  # the limiter binds mostly where g ≈ 0 (facing a wall)
+    assert np.abs(gs[free] - rich[free]).max() <= 1e-7
 
 
 def test_subsampled_table_keeps_fine_node_values(table_k1):
