@@ -22,14 +22,14 @@ ROOT = Path(__file__).resolve().parents[1]
 PATHS = 1024
 
 
-def _plan(space: str, margin: float | None):
+def _plan(space: str, margin: float | None, center: bool = True):
     from navtool.io.catalog_file import Catalog
     from navtool.io.mission import LawChoice, load_mission
     from navtool.io.plan_file import load_placed_legs, write_plan
     from navtool.planning import plan_mission
 
     m = load_mission(ROOT / "missions" / "car_corridor.toml")
-    m = replace(m, planner=replace(m.planner, space=space),
+    m = replace(m, planner=replace(m.planner, space=space, center=center),
                 law=LawChoice(margin, math.inf) if margin is not None else m.law)
     result = plan_mission(m, Catalog.open())
     with tempfile.TemporaryDirectory() as tmp:
@@ -88,15 +88,37 @@ def run() -> dict:
     plan_x, _, _, legs_x = _plan("dubins", None)
     rows.append(_certify(f"Dubins, default law (δ = {plan_x['law']['margin'] * 100:.2g} cm)",
                          plan_x, legs_x, rate))
+    plan_u, _, _, legs_u = _plan("dubins", None, center=False)
+    rows.append(_certify("Dubins route not centred, default law", plan_u, legs_u, rate))
     plan_y, _, _, legs_y = _plan("position", None)
     rows.append(_certify("position route, default law", plan_y, legs_y, rate))
-    return {"mission": "missions/car_corridor.toml", "rows": rows}
+    return {"mission": "missions/car_corridor.toml", "rows": rows,
+            "require_0p99": _require(0.99)}
+
+
+def _require(p: float) -> dict:
+    """``plan --require p`` on the shipped mission (4096 paths per round, seed 1)."""
+    from navtool.io.catalog_file import Catalog
+    from navtool.io.mission import load_mission
+    from navtool.planning import plan_for_requirement
+
+    t0 = time.perf_counter()
+    res = plan_for_requirement(load_mission(ROOT / "missions" / "car_corridor.toml"),
+                               Catalog.open(), p, 0.95, paths=4096, seed=1)
+    return {"required": p, "decision": res.decision, "rounds": len(res.rounds),
+            "lower": res.best_lower_bound, "line": res.infeasible,
+            "seconds": time.perf_counter() - t0}
 
 
 def summary(result: dict) -> list[tuple[str, object]]:
-    return [(r["variant"], f"{r['success']:.3f} [{r['cp_lower']:.3f}, {r['cp_upper']:.3f}] "
+    rows = [(r["variant"], f"{r['success']:.3f} [{r['cp_lower']:.3f}, {r['cp_upper']:.3f}] "
                            f"({r['paths']} paths, {r['legs']} legs)")
             for r in result["rows"]]
+    req = result.get("require_0p99")
+    if req:
+        rows.append(("plan --require 0.99", f"{req['decision']} after {req['rounds']} "
+                     f"round(s), lower bound {req['lower']:.4f} ({req['seconds']:.0f} s)"))
+    return rows
 
 
 if __name__ == "__main__":

@@ -905,6 +905,9 @@ def test_command_writes_the_firmware_of_a_plan(tmp_path, monkeypatch):
         assert (out / name).read_text() == text
     assert fig["table_bytes"] == build_layout(legs, control_rate=rate,
                                               quantize="u16").table_bytes
+    assert fig["table_bytes_by_storage"] == {
+        "u16": fig["table_bytes"],
+        "float32": build_layout(legs, control_rate=rate, quantize=None).table_bytes}
     assert fig["quantization"]["max_error"] <= fig["quantization"]["bound"]
     assert fig["host"]["ns_per_step"] > 0
     # an existing folder is updated in place, other files are left alone

@@ -64,6 +64,9 @@ def _print_figures(fig: dict) -> None:
     t.add_row("legs / distinct tables", f"{fig['legs']} / {fig['tables']}")
     t.add_row("table storage", fig["quantize"])
     t.add_row("table bytes (flash)", f"{fig['table_bytes']:,}")
+    by = fig.get("table_bytes_by_storage", {})
+    if {"float32", "u16"} <= set(by):
+        t.add_row("tables as float32 / u16", f"{by['float32']:,} / {by['u16']:,}")
     t.add_row("descriptor bytes (flash)", f"{fig['descriptor_bytes']:,}")
     if "quantization" in fig:
         qz = fig["quantization"]

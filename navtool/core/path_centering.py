@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["center_route", "resample_polyline", "shortcut_polyline"]
+__all__ = ["center_route", "limit_curvature", "polyline_curvature", "polyline_headings",
+           "resample_polyline", "shortcut_polyline"]
 
 
 def resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
@@ -163,3 +164,82 @@ def shortcut_polyline(points: np.ndarray, free) -> np.ndarray:
         out.append(pts[good])
         a = good
     return np.array(out)
+
+
+def polyline_curvature(points: np.ndarray) -> np.ndarray:
+    """Discrete curvature at the interior vertices: turning angle / mean adjacent length.
+
+    κ_i = |∠(x_{i+1} − x_i, x_i − x_{i−1})| / (½(|x_{i+1} − x_i| + |x_i − x_{i−1}|)), the
+    curvature of the circle arc that turns by the same angle over the same length.
+    """
+    d = np.diff(np.asarray(points, dtype=float), axis=0)
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    length = np.linalg.norm(d, axis=1)
+    turn = np.abs((np.diff(ang) + np.pi) % (2.0 * np.pi) - np.pi)
+    return turn / np.maximum(0.5 * (length[:-1] + length[1:]), 1e-300)
+
+
+def polyline_headings(points: np.ndarray, start_heading: float) -> np.ndarray:
+    """Headings along a polyline: the start heading, then the central-difference tangent.
+
+    θ_0 is given; θ_i = atan2 of x_{i+1} − x_{i−1} inside; θ_K the last segment's.
+    """
+    pts = np.asarray(points, dtype=float)
+    out = np.empty(len(pts))
+    out[0] = start_heading
+    if len(pts) > 2:
+        t = pts[2:] - pts[:-2]
+        out[1:-1] = np.arctan2(t[:, 1], t[:, 0])
+    if len(pts) > 1:
+        t = pts[-1] - pts[-2]
+        out[-1] = np.arctan2(t[1], t[0])
+    return out
+
+
+def limit_curvature(points: np.ndarray, max_curvature: float, free, *,
+                    start_heading: float | None = None, iterations: int = 500
+                    ) -> tuple[np.ndarray, bool]:
+    """Smooth a free polyline until its discrete curvature is ≤ ``max_curvature``.
+
+    Where κ_i > κ_max, the vertex and its neighbours take half a Laplacian step
+    x ← x + ½(x_{i−1} − 2x + x_{i+1}) (which flattens the turn, spreading it over more
+    length), repeated at most ``iterations`` times. The end points stay; with
+    ``start_heading`` a fixed virtual vertex one segment behind the start counts the turn
+    away from that heading too. The result's segments are checked with the exact
+    segment test and put back where they fail (:func:`_repair`), so it is always free.
+
+    Returns
+    -------
+    (numpy.ndarray, bool)
+        The polyline and whether every vertex now meets the bound.
+    """
+    pts = np.asarray(points, dtype=float)
+    if len(pts) < 3 or not max_curvature > 0:
+        return pts, True
+    lead = 0
+    cur = pts.copy()
+    if start_heading is not None:
+        step = float(np.linalg.norm(pts[1] - pts[0]))
+        virtual = pts[0] - step * np.array([np.cos(start_heading), np.sin(start_heading)])
+        cur = np.vstack([virtual, cur])
+        lead = 1
+    fixed_lo, fixed_hi = lead + 1, len(cur) - 2
+    ok = False
+    for _ in range(iterations):
+        bad = np.nonzero(polyline_curvature(cur) > max_curvature)[0] + 1
+        if not len(bad):
+            ok = True
+            break
+        idx = np.unique(np.clip(np.concatenate([bad - 1, bad, bad + 1]), fixed_lo, fixed_hi))
+        if not len(idx):
+            break
+        cur[idx] = cur[idx] + 0.5 * (cur[idx - 1] - 2.0 * cur[idx] + cur[idx + 1])
+    out = _repair(cur[lead:], pts, free)
+    if out is not cur[lead:] and not np.array_equal(out, cur[lead:]):
+        ok = False
+    if start_heading is not None:
+        probe = np.vstack([cur[0], out])
+        ok = ok and bool(np.all(polyline_curvature(probe) <= max_curvature * (1 + 1e-9)))
+    else:
+        ok = ok and bool(np.all(polyline_curvature(out) <= max_curvature * (1 + 1e-9)))
+    return out, ok

@@ -348,8 +348,9 @@ def _route(mission, space, start, goal, turning, kind="position", heading=0.0):
     on an impassable margin; without any margin, a raster that proves start and goal
     apart ends the search with a "no route" line). The route at the larger margin
     avoids narrow gaps where a wider way exists. Then (``planner.center``, planar
-    position routes) the path is pushed toward the middle of the free space
-    (:mod:`navtool.core.path_centering`). The path is always free in the true free
+    routes) the path is pushed toward the middle of the free space
+    (:mod:`navtool.core.path_centering`; a Dubins route keeps its curvature bound,
+    :func:`_centred`). The path is always free in the true free
     space; the domains are fitted against the true free space.
     """
     from dataclasses import replace
@@ -402,15 +403,37 @@ def _route(mission, space, start, goal, turning, kind="position", heading=0.0):
                 continue
         _log.info("routed with margin %.3g m on top of the clearance (%s)", extra_m,
                   path.planner)
-        if kind == "position" and mission.planner.center \
-                and hasattr(space, "clearance_raster"):
-            from navtool.core.path_centering import center_route
-
-            pts = center_route(np.asarray(path.waypoints), space)
-            length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-            path = replace(path, waypoints=pts, length=length)
+        if mission.planner.center and hasattr(space, "clearance_raster"):
+            path = _centred(path, space, kind, turning, heading)
         return path
     raise last_error
+
+
+def _centred(path, space, kind: str, turning: float | None, heading: float):
+    """The route moved to the middle of the free space (:mod:`navtool.core.path_centering`).
+
+    A Dubins route is then smoothed until its curvature is at most 1/ρ again (ρ the
+    turning radius, the turn away from the start heading included) and its headings are
+    the centred polyline's tangents; if the bound cannot be met without leaving the
+    free space, the Dubins route is kept as OMPL gave it.
+    """
+    from dataclasses import replace
+
+    from navtool.core.path_centering import center_route, limit_curvature, polyline_headings
+
+    pts = center_route(np.asarray(path.waypoints), space)
+    headings = None
+    if kind == "dubins":
+        if not turning:
+            return path
+        pts, ok = limit_curvature(pts, 1.0 / turning, space, start_heading=heading)
+        if not ok:
+            _log.info("centred Dubins route exceeds curvature 1/%.3g m: kept as planned",
+                      turning)
+            return path
+        headings = polyline_headings(pts, heading)
+    length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    return replace(path, waypoints=pts, length=length, headings=headings)
 
 
 def _grid_seed(routed, start, goal, kind: str, t0: float, exc):
