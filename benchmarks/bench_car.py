@@ -93,7 +93,41 @@ def run() -> dict:
     plan_y, _, _, legs_y = _plan("position", None)
     rows.append(_certify("position route, default law", plan_y, legs_y, rate))
     return {"mission": "missions/car_corridor.toml", "rows": rows,
-            "require_0p99": _require(0.99)}
+            "require_0p99": _require(0.99), "depot": _depot()}
+
+
+def _depot() -> dict | None:
+    """A Dubins car on the Nav2 depot map (tests/test_car_depot.py's mission): plan,
+    certify (1024 paths, seed 1), and the firmware's table flash in both storages."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_car_depot import DEPOT, MISSION
+
+    from navtool.firmware.figures import firmware_figures
+    from navtool.firmware.generate import generate_firmware
+    from navtool.io.catalog_file import Catalog
+    from navtool.io.mission import load_mission
+    from navtool.io.plan_file import load_placed_legs, write_plan
+    from navtool.planning import plan_mission
+
+    if not DEPOT.is_file():
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "m.toml").write_text(MISSION)
+        t0 = time.perf_counter()
+        result = plan_mission(load_mission(Path(tmp) / "m.toml"), Catalog.open())
+        plan_seconds = time.perf_counter() - t0
+        path = Path(tmp) / "plan.json"
+        write_plan(result.plan, path)
+        plan, _, rate, legs = load_placed_legs(path)
+    row = _certify("Dubins car on nav2_depot, default law", plan, legs, rate)
+    files = generate_firmware(legs, control_rate=rate)
+    fig = firmware_figures(legs, files, None, measure=False)
+    row.update({"plan_seconds": plan_seconds, "space": plan["planner"]["space"],
+                "table_bytes_by_storage": fig["table_bytes_by_storage"],
+                "distinct_tables": fig["tables"]})
+    return row
 
 
 def _require(p: float) -> dict:
@@ -114,6 +148,12 @@ def summary(result: dict) -> list[tuple[str, object]]:
     rows = [(r["variant"], f"{r['success']:.3f} [{r['cp_lower']:.3f}, {r['cp_upper']:.3f}] "
                            f"({r['paths']} paths, {r['legs']} legs)")
             for r in result["rows"]]
+    dep = result.get("depot")
+    if dep:
+        by = dep["table_bytes_by_storage"]
+        rows.append((dep["variant"], f"{dep['success']:.3f} [{dep['cp_lower']:.3f}, "
+                     f"{dep['cp_upper']:.3f}] ({dep['paths']} paths, {dep['legs']} legs); "
+                     f"tables float32 / u16: {by['float32']:,} / {by['u16']:,} bytes"))
     req = result.get("require_0p99")
     if req:
         rows.append(("plan --require 0.99", f"{req['decision']} after {req['rounds']} "
