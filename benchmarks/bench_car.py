@@ -82,7 +82,7 @@ def run() -> dict:
     free = [replace(p, model=replace(model, input_bound=math.inf)) for p in exact]
     rows.append(_certify("Dubins, κ-exact, δ = 0, input unbounded", plan_d, free, rate))
     rows.append(_certify("Dubins, κ-exact, δ = 0, 200 Hz", plan_d, exact, 10 * rate))
-    for cm in (1, 2, 3):
+    for cm in (1, 2, 3, 4, 6):
         plan_m, _, _, legs_m = _plan("dubins", cm / 100)
         rows.append(_certify(f"Dubins, κ-exact, δ = {cm} cm", plan_m, legs_m, rate))
     plan_x, _, _, legs_x = _plan("dubins", None)

@@ -434,18 +434,23 @@ def stochastic_car(mission_path: str | Path, *, bounds=(0.5, 1.0, 2.0, 4.0),
     r"""§V.C: the car of eq. (15) in the corridor, success and effort per turn bound.
 
     The mission is planned once (with its own bound); for every ω_max in ``bounds``
-    the same tables drive the saturated law ω = sat(σ² ∂θ log g) at the mission's
-    control rate (zero-order hold), from the mission's start, end to end.
+    two laws run at the mission's control rate (zero-order hold), from the mission's
+    start, end to end: navtool's (each leg's law table, solved at its own κ in the
+    domain shrunk by the plan's margin δ, docs/law.md) and the paper's
+    ω = sat(σ² ∂θ log g) read from the catalog table at the nearest κ (δ = 0).
 
     Returns
     -------
     dict
-        ``rows`` (per bound: mission success with its Clopper–Pearson interval, mean
+        ``rows`` (per law and bound: mission success with its Clopper–Pearson interval, mean
         effort ∫ ω²/(2σ²) dt and time of the successful paths, saturated-time
         fraction), ``plan`` facts and ``records`` (paths at the mission's own bound;
         arrays, not JSON).
     """
+    from dataclasses import replace
+
     from navtool.io.catalog_file import Catalog
+    from navtool.io.plan_file import place_legs as place_plan_legs
 
     mission, result, _ = plan_and_place(mission_path, tables_dir)
     catalog = Catalog.open(tables_dir)
@@ -454,26 +459,33 @@ def stochastic_car(mission_path: str | Path, *, bounds=(0.5, 1.0, 2.0, 4.0),
     n = _blocks(n_paths)
     rows = []
     records = {}
-    for w in bounds:
-        legs = place_legs(result.plan, catalog, model, w)
-        t0 = time.perf_counter()
-        res = simulate(legs, np.repeat(start[None], n, axis=0),
-                       control_rate=mission.control_rate, seed=seed, record=record)
-        sec = time.perf_counter() - t0
-        ok = res.success()
-        effort = res.cost.sum(axis=1)
-        tau = res.time.sum(axis=1)
-        sat = res.saturated_time.sum(axis=1) / np.maximum(tau, 1e-300)
-        rows.append({"omega_max": float(w), "success": _prop_json(ok.sum(), n, confidence),
-                     "effort": mean_json(effort[ok], confidence),
-                     "time": mean_json(tau[ok], confidence),
-                     "saturated_fraction": mean_json(sat, confidence),
-                     "legs": [res.leg_counts(i) for i in range(len(legs))],
-                     "dt": res.dt, "seconds": sec})
-        if math.isclose(w, model.input_bound) or not records:
-            rep = _representative(effort, ok, len(res.trajectories))
-            records = {"omega_max": float(w), "paths": res.trajectories,
-                       "representative": rep}
+    _, _, own = place_plan_legs(result.plan, tables_dir)
+    for law in ("navtool", "paper"):
+        for w in bounds:
+            if law == "paper":
+                legs = place_legs(result.plan, catalog, model, w)
+            else:
+                legs = [replace(p, model=replace(p.model, input_bound=float(w)))
+                        for p in own]
+            t0 = time.perf_counter()
+            res = simulate(legs, np.repeat(start[None], n, axis=0),
+                           control_rate=mission.control_rate, seed=seed, record=record)
+            sec = time.perf_counter() - t0
+            ok = res.success()
+            effort = res.cost.sum(axis=1)
+            tau = res.time.sum(axis=1)
+            sat = res.saturated_time.sum(axis=1) / np.maximum(tau, 1e-300)
+            rows.append({"law": law, "omega_max": float(w),
+                         "success": _prop_json(ok.sum(), n, confidence),
+                         "effort": mean_json(effort[ok], confidence),
+                         "time": mean_json(tau[ok], confidence),
+                         "saturated_fraction": mean_json(sat, confidence),
+                         "legs": [res.leg_counts(i) for i in range(len(legs))],
+                         "dt": res.dt, "seconds": sec})
+            if law == "navtool" and (math.isclose(w, model.input_bound) or not records):
+                rep = _representative(effort, ok, len(res.trajectories))
+                records = {"omega_max": float(w), "paths": res.trajectories,
+                           "representative": rep}
     legs_json = [{"leg": leg["index"], "table": leg["table"]["id"],
                   "kappa_leg": leg["table"].get("kappa_leg"),
                   "kappa_table": leg["table"].get("kappa_table")}

@@ -83,17 +83,17 @@ DIFFERENCES = """## Where navtool differs from the paper and why
   reported, and costs are given over the successful paths and over all paths.
 * **The car uses a κ family of tables** (κ = v/(σ²ℓ), docs/design.md §3): scaling a car
   table changes the ratio of drift to diffusion, so a table solved once cannot be
-  scaled freely as the paper's §V.C suggests; the plan takes the nearest κ and the
-  Monte Carlo of the §V.C table measures the result. The car runs with bounded turn rate and a
-  20 Hz zero-order hold, the paper's robot with motor gains we do not have.
-* **The corridor mission is far from certain end to end.** The planner cuts the 4.5 m
-  corridor into about a dozen legs; each succeeds with probability around 0.95 under
-  the bounded law, so the product over legs is near one half (see the table; the
-  paper reports no success rate for §V.C). Two likely causes, not separated here:
-  the nearest-κ tables are off by up to a factor of two (κ_table/κ_leg), and the car
-  tables are solved by a first-order upwind scheme on a 128-cell grid (docs/design.md §4:
-  that scheme overstates g on coarse grids). Raising ω_max beyond 1 rad/s changes
-  nothing, since the law rarely reaches the bound.
+  scaled freely as the paper's §V.C suggests. navtool's law therefore solves each leg's
+  own table at its κ (in the domain shrunk by the law's margin, docs/law.md); the
+  paper's law in the table reads the catalog table at the nearest κ. The car runs with
+  a bounded turn rate and a 20 Hz zero-order hold, the paper's robot with motor gains
+  we do not have.
+* **The corridor mission end to end.** With the paper's law at the nearest κ the
+  product over the 11 legs stays near one half (0.42–0.48); navtool's law (a margin of
+  two turning radii plus one hold, capped per leg, tables at each leg's κ) on a route
+  centred in the corridor succeeds in about 0.98 of the paths at
+  ω_max = 0.5 rad/s (the table; docs/car.md separates the
+  causes one by one). The paper reports no success rate for §V.C.
 * **Bounded inputs.** The mission files bound the inputs (a norm bound on u for the
   integrator, |ω| ≤ ω_max for the car); the optimality-gap comparison is unbounded
   as in the paper, the car experiment is bounded and varies the bound. For the
@@ -265,20 +265,26 @@ def fig_car(res: dict, fig5: Path, fig6: Path, fig_bounds: Path) -> None:
     fig.tight_layout()
     fig.savefig(fig6, dpi=110)
     plt.close(fig)
-    rows = res["rows"]
-    wv = [r["omega_max"] for r in rows]
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    est = np.array([r["success"]["estimate"] for r in rows])
-    ax[0].errorbar(wv, est, yerr=[est - [r["success"]["lower"] for r in rows],
-                                  np.array([r["success"]["upper"] for r in rows]) - est],
-                   fmt="o-", capsize=4)
+    for law in ("navtool", "paper"):
+        rows = [r for r in res["rows"] if r.get("law", "paper") == law]
+        if not rows:
+            continue
+        wv = [r["omega_max"] for r in rows]
+        label = "navtool's law (margin, own κ)" if law == "navtool" else \
+            "paper's law (nearest κ)"
+        est = np.array([r["success"]["estimate"] for r in rows])
+        ax[0].errorbar(wv, est, yerr=[est - [r["success"]["lower"] for r in rows],
+                                      np.array([r["success"]["upper"] for r in rows]) - est],
+                       fmt="o-", capsize=4, label=label)
+        eff = np.array([r["effort"]["mean"] for r in rows])
+        ax[1].errorbar(wv, eff, yerr=[eff - [r["effort"]["lower"] for r in rows],
+                                      np.array([r["effort"]["upper"] for r in rows]) - eff],
+                       fmt="o-", capsize=4, label=label)
+    ax[0].legend()
     ax[0].set_xscale("log", base=2)
     ax[0].set_xlabel("ω_max [rad/s]")
     ax[0].set_ylabel("mission success")
-    eff = np.array([r["effort"]["mean"] for r in rows])
-    ax[1].errorbar(wv, eff, yerr=[eff - [r["effort"]["lower"] for r in rows],
-                                  np.array([r["effort"]["upper"] for r in rows]) - eff],
-                   fmt="o-", capsize=4)
     ax[1].set_xscale("log", base=2)
     ax[1].set_xlabel("ω_max [rad/s]")
     ax[1].set_ylabel("effort ∫ω²/(2σ²) dt (successful paths)")
@@ -382,19 +388,23 @@ def section_car(r: dict | str) -> list[str]:
         return out + [f"**{r}.**", ""]
     kap = ", ".join(f"leg {leg['leg']}: {leg['table']} (κ_leg {fmt(leg['kappa_leg'])}, "
                     f"κ_table {fmt(leg['kappa_table'])})" for leg in r["legs"])
-    out += [f"Mission {_rel(r['mission'])} ({len(r['legs'])} legs: {kap}); the plan's tables "
-            f"drive the saturated law at {r['control_rate']:g} Hz with each bound; "
-            f"{r['paths']} paths per bound from the mission start, seed {r['seed']}.", "",
-            "| ω_max [rad/s] | mission success [95 %] | effort ∫ω²/(2σ²) dt (successful) "
-            "| time [s] | time saturated | weakest leg (reached/started) |",
-            "|---|---|---|---|---|---|"]
+    out += [f"Mission {_rel(r['mission'])} ({len(r['legs'])} legs: {kap}); at "
+            f"{r['control_rate']:g} Hz with each bound, two laws: navtool's (each leg's "
+            "law table at its own κ, in the domain shrunk by the plan's margin; "
+            "docs/law.md, docs/car.md) and the paper's (the catalog table at the nearest "
+            f"κ, no margin); {r['paths']} paths per law and bound from the mission start, "
+            f"seed {r['seed']}.", "",
+            "| law | ω_max [rad/s] | mission success [95 %] | effort ∫ω²/(2σ²) dt "
+            "(successful) | time [s] | time saturated | weakest leg (reached/started) |",
+            "|---|---|---|---|---|---|---|"]
     for row in r["rows"]:
         legs = [(c["success"] / c["started"], i + 1, c) for i, c in enumerate(row["legs"])
                 if c["started"]]
         worst = min(legs, key=lambda t: t[0]) if legs else None
         weak = (f"leg {worst[1]}: {worst[2]['success']}/{worst[2]['started']}"
                 if worst else "–")
-        out.append(f"| {row['omega_max']:g} | {prop_str(row['success'])} | "
+        out.append(f"| {row.get('law', 'paper')} | {row['omega_max']:g} | "
+                   f"{prop_str(row['success'])} | "
                    f"{mean_str(row['effort'])} | {mean_str(row['time'])} | "
                    f"{mean_str(row['saturated_fraction'], 2)} | {weak} |")
     out += ["", "The paper gives no numbers for §V.C (its evidence is the pictures and "

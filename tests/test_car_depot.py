@@ -4,8 +4,8 @@ export-firmware, as a user runs them.
 The route is planned in OMPL's Dubins space (the default for a car with a bounded turn
 rate), centred and smoothed back to curvature ≤ ω_max/v; every leg gets a law table at
 its own κ. The certificate's verdict at a fixed seed is deterministic; the requirement
-0.9 sits far below the measured 0.98 [0.96, 0.99] of `make bench`-sized runs (1024
-paths), so the anytime-valid bound at 512 paths (≥ 0.93 for 0.98 observed) decides it.
+0.9 sits far below the 1.000 [0.996, 1.000] of benchmarks/bench_car.py (1024 paths), so
+the anytime-valid bound at 512 paths (≥ 0.98 with no loss) decides it.
 """
 
 from __future__ import annotations

@@ -42,8 +42,8 @@ def test_margin_rule_closed_form():
     assert default_margin(p, 100.0) == pytest.approx(3 * math.sqrt(10.0) * 0.1)
     assert default_margin(p, 100.0, input_cap=math.inf) == pytest.approx(
         2 * math.sqrt(10.0) * 0.1)
-    # the car: one turning radius v/ω_max plus one hold's travel v/f
-    assert default_margin(DubinsCar(0.02, 0.25, 0.5), 20.0) == pytest.approx(0.04 + 0.001)
+    # the car: two turning radii 2v/ω_max plus one hold's travel v/f
+    assert default_margin(DubinsCar(0.02, 0.25, 0.5), 20.0) == pytest.approx(0.08 + 0.001)
     assert default_margin(DubinsCar(0.02, 0.25), 20.0) == 0.0
     assert math.isinf(hold_bound(DubinsCar(0.02, 0.25, 0.5), 20.0))
     assert LawSpec(0.0, math.inf, "paper").is_paper_law

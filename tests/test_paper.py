@@ -195,9 +195,12 @@ def _car_tables() -> bool:
 def test_car_success_monotone_in_bound():
     res = paper.stochastic_car(REPO / "missions/car_corridor.toml", n_paths=256, seed=7,
                                bounds=(0.5, 1.0, 2.0, 4.0), record=2)
-    rows = res["rows"]
-    for r in rows:
-        s = r["success"]
-        assert 0.0 <= s["lower"] <= s["estimate"] <= s["upper"] <= 1.0
-    for a, b in zip(rows, rows[1:], strict=False):
-        assert b["success"]["upper"] >= a["success"]["lower"], (a, b)
+    assert {r["law"] for r in res["rows"]} == {"navtool", "paper"}
+    for law in ("navtool", "paper"):
+        rows = [r for r in res["rows"] if r["law"] == law]
+        assert [r["omega_max"] for r in rows] == [0.5, 1.0, 2.0, 4.0]
+        for r in rows:
+            s = r["success"]
+            assert 0.0 <= s["lower"] <= s["estimate"] <= s["upper"] <= 1.0
+        for a, b in zip(rows, rows[1:], strict=False):
+            assert b["success"]["upper"] >= a["success"]["lower"], (a, b)

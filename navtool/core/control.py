@@ -42,10 +42,12 @@ Hence the default (:func:`default_margin`), for the single integrator
 
 capped by what the leg admits (:func:`max_margin`); δ = 0 with no cap is the paper's
 law. The car's noise acts on its heading only; what it needs is room to turn: heading
-straight at the wall it must turn through a quarter circle of radius v/ω_max, so its
-default margin is one turning radius plus one hold period's travel, δ = v/ω_max + vT
-(docs/car.md: on car_corridor with κ-exact tables, 512 paths, end-to-end success 0.45,
-0.54, 0.68, 0.71, 0.84 for δ = 0, 1, 2, 3, 4 cm; v/ω_max = 4 cm there).
+straight at the wall it must turn through a quarter circle of radius ρ = v/ω_max, and
+its heading noise during that turn widens it further; its default margin is two
+turning radii (the same room as its start margin) plus one hold period's travel,
+δ = 2v/ω_max + vT. Measured (docs/car.md, benchmarks/bench_car.py): on car_corridor,
+ρ = 4 cm, success rises with δ through 0–3 cm, ρ + vT and 6 cm, and the per-leg cap
+(:func:`max_margin`) binds before 2ρ + vT on most legs.
 
 The wall layer: at the grid nodes outside D_i^δ the law's table stores its control
 direction (extended from the inside, pointing inward) with magnitude
@@ -170,7 +172,7 @@ def effective_bound(model: SingleIntegrator | DubinsCar, control_rate: float,
 
 def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
                    input_cap: float | None = None) -> float:
-    r"""δ = 2σ√T + 2σ²/B_eff for the integrator; v/ω_max + vT for the car (module notes).
+    r"""δ = 2σ√T + 2σ²/B_eff for the integrator; 2v/ω_max + vT for the car (module notes).
 
     .. math:: \delta = 2\sigma\sqrt{1/f} + 2\sigma^2/\min(B, B_T)
 
@@ -182,8 +184,8 @@ def default_margin(model: SingleIntegrator | DubinsCar, control_rate: float,
     if isinstance(model, DubinsCar):
         if not math.isfinite(model.input_bound):
             return 0.0
-        # one turning radius to turn away from a wall it heads at, plus one hold's travel
-        return model.speed / model.input_bound + model.speed / control_rate
+        # two turning radii to turn away from a wall it heads at, plus one hold's travel
+        return 2.0 * model.speed / model.input_bound + model.speed / control_rate
     cap = hold_bound(model, control_rate) if input_cap is None else float(input_cap)
     bound = min(float(model.input_bound), cap)
     hold = 2.0 * model.sigma * math.sqrt(1.0 / control_rate)

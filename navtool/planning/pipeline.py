@@ -67,7 +67,7 @@ def law_spec(mission) -> LawSpec:
         return LawSpec(float(choice.margin), cap, "mission file [law] margin", q)
     if isinstance(model, DubinsCar):
         return LawSpec(default_margin(model, rate), cap,
-                       "car: v / omega_max + v T (one turning radius and one hold)", q)
+                       "car: 2 v / omega_max + v T (two turning radii and one hold)", q)
     return LawSpec(default_margin(model, rate, cap), cap,
                    "2 sigma sqrt(T) + 2 sigma^2 / min(B, input_cap)", q)
 
