@@ -243,13 +243,14 @@ def summary(result: dict) -> list[tuple[str, object]]:
         ilu = r.get("ilu_bicgstab")
         if ilu is not None:
             value += (f" (scipy ILU+BiCGStab {ilu['seconds']:.1f} s)"
-                      if ilu.get("status") == "ok" else f" (scipy ILU+BiCGStab: {ilu['status']})")
+                      if ilu.get("status") == "ok" else
+                      f" (scipy ILU+BiCGStab: {ilu['status'].replace(' started', '')})")
         rows.append((f"car solve {name}: CPU s / peak RSS MB", value))
-    for a in result.get("accuracy", []):
+    for a in result.get("accuracy", []):  # no "|" in the cells: they are Markdown
         best = ", ".join(f"{g} {v['max_abs_error']:.4f}" for g, v in a["grids"].items()
                          if " " not in g and not g.startswith(("64x", "128x32")))
-        rows.append((f"car max |g − FK| b={a['b']:g} κ={a['kappa']:g} (20 states, FK ±"
-                     f"{a['fk_halfwidth_max']:.4f})", best))
+        rows.append((f"car max error vs Feynman–Kac, b={a['b']:g} κ={a['kappa']:g} "
+                     f"(20 states, FK ±{a['fk_halfwidth_max']:.4f})", best))
     return rows
 
 

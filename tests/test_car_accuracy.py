@@ -6,14 +6,19 @@ code shared with the PDE solver or the simulator). States: the rule of
 centre, g neither ≈ 0 nor ≈ 1), so the tables are compared at their nodes.
 
 * make test: the 64²×32 table (the default scheme: 48 directions, two-grid
-  Richardson) at 10 states per case, 20 000 paths. The threshold per state is the
-  error measured for that grid by the benchmark (benchmarks/results/pde_car.json,
-  250 000 paths at the same states, max over 20 states) plus that measurement's
-  Clopper–Pearson half-width (≤ 0.002), widened by this run's own exact interval
-  (Bonferroni over the states, α = 1e-3 per case).
-* heavy: 20 states, 250 000 paths (half-width ≤ 0.002), the grids of docs/car.md:
-  within 0.003 of the estimate, except at κ = 5 on b = 0.3 (docs/car.md: 0.003 is not
-  reached there up to 1024²×128), held to its measured bound.
+  Richardson) at 10 states per case (the first 10 of the benchmark's 20), 20 000
+  paths. The threshold per state is the error measured for that grid by the benchmark
+  (benchmarks/results/pde_car.json, 10⁶ paths at the same states, max over 20 states)
+  plus that measurement's Clopper–Pearson half-width (≤ 0.001), widened by this run's
+  own exact interval (Bonferroni over the states, α = 1e-3 per case).
+* heavy: 20 states, 250 000 paths (95 % half-width ≤ 0.002), the grids of docs/car.md:
+  g within 0.003 of this run's exact interval (Bonferroni over the states, α = 1e-3 per
+  case), except at κ = 5 on b = 0.3, where docs/car.md says 0.003 is not reached (best
+  measured 0.0063 at 512²×128), held to that error plus the benchmark's half-width.
+  The interval, not the point estimate, is what is compared: at 250 000 paths the
+  estimate alone moves by up to its half-width (the point error of the b = 1,
+  κ = 0.05 table at 256²×64 is 0.0034 against this test's 250 000-path estimate,
+  0.0014 against the benchmark's 10⁶ paths).
 """
 
 from __future__ import annotations
@@ -29,14 +34,15 @@ from navtool.core.tables import CanonicalLeg
 ALPHA = 1e-3
 
 #: max |g − p̂| of the 64²×32 table at the 20 benchmark states (benchmarks/results/
-#: pde_car.json, accuracy, grid "64x32"), per (b, κ).
-MEASURED_64 = {(1.0, 0.05): 0.0037, (0.3, 0.05): 0.0109, (1.0, 5.0): 0.0430,
-               (0.3, 5.0): 0.1700}
-MEASURED_HALFWIDTH = 0.002
+#: pde_car.json of 2026-12-15, accuracy, grid "64x32", rounded up), per (b, κ).
+MEASURED_64 = {(1.0, 0.05): 0.0028, (0.3, 0.05): 0.0213, (1.0, 5.0): 0.0309,
+               (0.3, 5.0): 0.0580}
+#: the benchmark's largest Clopper–Pearson 95 % half-width (fk_halfwidth_max, 10⁶ paths)
+MEASURED_HALFWIDTH = 0.001
 
 #: heavy: (cells, heading cells, extrapolate, bound) per (b, κ)
 FINE = {(1.0, 0.05): (256, 64, True, 0.003), (0.3, 0.05): (256, 64, True, 0.003),
-        (1.0, 5.0): (512, 128, False, 0.003), (0.3, 5.0): (512, 128, True, 0.008)}
+        (1.0, 5.0): (512, 128, False, 0.003), (0.3, 5.0): (512, 128, True, 0.0074)}
 
 
 def leg_of(b: float, kappa: float) -> CanonicalLeg:
@@ -85,5 +91,6 @@ def test_fine_grid_within_0p003_of_feynman_kac(b, kappa):
     lo, hi = clopper_pearson(k, paths, 0.05)
     assert np.max((hi - lo) / 2) <= 0.002  # the reference is as precise as required
     g = solve_car(leg_of(b, kappa), cells, nt, extrapolate=extrapolate).evaluate(states)[0]
-    worst = np.abs(g - k / paths).max()
-    assert worst <= bound, worst
+    lo, hi = clopper_pearson(k, paths, ALPHA / len(states))
+    for i in range(len(states)):
+        assert lo[i] - bound <= g[i] <= hi[i] + bound, (i, states[i], g[i], k[i] / paths)

@@ -333,7 +333,10 @@ def test_extrapolated_table_is_valid_and_limited():
     gh, g2h, gs = plain.g[::2, ::2][shared], coarse.g[shared], ex.g[::2, ::2][shared]
     rich = 2.0 * gh - g2h
     free = (rich > 0.5 * gh) & (rich < 0.5 * (1.0 + gh))
-    assert free.mean() > 0.5  # the limiter binds mostly where g ≈ 0 (facing a wall)
+    # the limiter binds at few nodes (11 % here, docs/car.md), mostly where g ≈ 0
+    # (facing a wall: 98 % of them with g_h < 0.05)
+    assert free.mean() > 0.8
+    assert np.mean(gh[~free] < 0.05) > 0.9
     assert np.abs(gs[free] - rich[free]).max() <= 1e-7
 
 
