@@ -19,10 +19,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 CASES = [
-    # (mission, leg index (0-based), paths, margins as multiples of σ√T (None: default))
+    # (mission, leg index (0-based; None: the leg of the narrowest domain), paths,
+    #  margins as multiples of σ√T (None: default))
     ("missions/particle_1d.toml", 0, 20000, (0.5, 1.0, 2.0, None)),
-    ("missions/two_disks.toml", 7, 4096, (1.0, None)),
-    ("missions/two_disks_noisy.toml", 4, 8192, (1.0, 2.0, None)),
+    ("missions/two_disks.toml", None, 4096, (1.0, None)),
+    ("missions/two_disks_noisy.toml", None, 8192, (1.0, 2.0, None)),
 ]
 
 
@@ -86,6 +87,9 @@ def run() -> dict:
     for mission_file, i, n, multiples in CASES:
         mission, plan, model, rate, paper_legs = _plan(ROOT / mission_file, True)
         _, plan_d, _, _, default_legs = _plan(ROOT / mission_file, False)
+        if i is None:  # the hardest leg: the narrowest domain of the paper-law plan
+            i = min(range(len(plan["legs"])),
+                    key=lambda k: min(plan["legs"][k]["domain"]["semi_axes"]))
         s = model.sigma * math.sqrt(1.0 / rate)
         cap = hold_bound(model, rate)
         start = (np.asarray(plan["start"]) if i == 0

@@ -21,7 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 REQUIRED, CONFIDENCE, PATHS = 0.99, 0.95, 4096
-SHIPPED = ("particle_1d", "two_disks", "two_disks_noisy", "indoor_office")
+SHIPPED = ("particle_1d", "two_disks", "two_disks_noisy", "two_disks_noisy_fast",
+           "indoor_office")
 
 
 def _map_cases(folder: Path) -> list[tuple[str, Path]]:

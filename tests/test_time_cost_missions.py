@@ -174,3 +174,23 @@ def test_a_time_cost_the_tables_cannot_resolve_is_refused(tmp_path):
     line = [ln for ln in r.output.splitlines() if ln.startswith("Error")]
     assert len(line) == 1 and "leg 1" in line[0] and "nominal_speed" in line[0], r.output
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_noisy_two_disks_reaches_0p99_only_with_the_time_cost(tmp_path):
+    """two_disks_noisy (σ = 0.5, |u| ≤ 2, 50 Hz): the paper's cost stops short of 0.99
+    (its margins cannot grow on the limiting leg: UNDECIDED, exit 4, with the line);
+    paying for time (two_disks_noisy_fast, v = 1 m/s) it PASSes (make bench:
+    plan_require). Fixed seeds: the verdicts are deterministic."""
+    noisy = REPO / "missions" / "two_disks_noisy.toml"
+    fast = REPO / "missions" / "two_disks_noisy_fast.toml"
+    r = run("-q", "plan", fast, "--require", 0.99, "--engine", "threads",
+            "-o", tmp_path / "fast.plan.json")
+    assert r.exit_code == 0, r.output
+    cert = json.loads((tmp_path / "fast.certificate.json").read_text())
+    assert cert["mission"]["decision"] == "PASS" and cert["mission"]["lower_bound"] >= 0.99
+    r = run("-q", "plan", noisy, "--require", 0.99, "--engine", "threads",
+            "-o", tmp_path / "slow.plan.json")
+    assert r.exit_code in (3, 4), r.output
+    line = r.stderr.strip().splitlines()[-1]
+    assert line.startswith("navtool: requirement 0.99 not reached") and "limiting leg" in line
