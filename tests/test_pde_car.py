@@ -346,3 +346,71 @@ def test_subsampled_table_keeps_fine_node_values(table_k1):
     g_sub, c_sub = t.evaluate(nodes)
     assert np.abs(g_fine - g_sub).max() <= 1e-12
     assert np.abs(c_fine - c_sub).max() <= 1e-9
+
+
+# --- the time cost: the chain with killing at rate μ (leg.mu) ---------------------------
+
+
+def test_car_mu_is_q_over_sigma_squared_and_scale_free():
+    from navtool.core.models import car_kappa
+    from navtool.core.pde_car import car_mu
+
+    q, v, sigma, ell = 0.01, 0.02, 0.25, 0.4
+    mu, kappa = car_mu(q, sigma), car_kappa(v, sigma, ell)
+    assert mu == pytest.approx(q / sigma**2)
+    # killing along a straight canonical run d = (real distance)/ℓ at canonical speed κ
+    # costs μ d/κ = q × real time (distance / v)
+    d_real = 1.3
+    assert mu * (d_real / ell) / kappa == pytest.approx(q * d_real / v)
+    with pytest.raises(ValueError):
+        car_mu(-1.0, sigma)
+
+
+def test_killed_chain_at_mu_zero_is_the_paper_chain():
+    from dataclasses import replace
+
+    from navtool.core.pde_car import SCHEME
+
+    leg = leg_of(0.5)
+    a = solve_car(leg, 32, 16)
+    b = solve_car(replace(leg, mu=0.0), 32, 16)
+    assert np.array_equal(a.g, b.g) and np.array_equal(a.control, b.control)
+    assert a.meta["scheme"] == SCHEME and "mu" not in a.meta
+    # μ → 0: ψ_μ → g (the chain's resolvent is continuous, |ψ_μ − g| ≤ μ E[τ])
+    c = solve_car(replace(leg, mu=1e-9), 32, 16, method="direct", extrapolate=False)
+    d = solve_car(leg, 32, 16, method="direct", extrapolate=False)
+    assert np.abs(c.g - d.g).max() <= 1e-7
+    assert c.meta["mu"] == 1e-9 and c.meta["scheme"] != SCHEME
+
+
+@pytest.mark.parametrize("kappa", [0.05, 0.5, 5.0])
+def test_killed_chain_is_monotone_in_mu_and_converges_as_fast(kappa):
+    from dataclasses import replace
+
+    leg = leg_of(kappa)
+    for method in ("gauss-seidel", "multigrid", "bicgstab"):
+        prev, prev_it = None, None
+        for mu in (0.0, 0.1, 1.0, 10.0):
+            t = solve_car(replace(leg, mu=mu), 32, 16, method=method, extrapolate=False)
+            assert t.g.min() >= 0.0 and t.g.max() <= 1.0
+            if prev is not None:
+                # ψ decreases in μ (0 ≤ ψ ≤ g); the solver tolerance 1e-8 is relative
+                assert np.all(t.g <= prev + 1e-7), (method, mu, (t.g - prev).max())
+                assert t.meta["iterations"] <= prev_it, (method, mu)
+            prev, prev_it = t.g, t.meta["iterations"]
+
+
+def test_killed_chain_kernels_match_the_sparse_matrix():
+    from dataclasses import replace
+
+    leg = replace(leg_of(0.5), mu=2.0)
+    s = assemble_car_scheme(leg, car_grid(leg, 32, 12))
+    tp = transition_probabilities(s)
+    mask = np.broadcast_to(s.unknown[:, :, None], s.shape)
+    # the cemetery takes μ/d of every unknown node's jumps (d includes μ)
+    out = tp["p1"] + tp["p2"] + tp["pp"] + tp["pm"]
+    assert np.all(out[mask] <= 1.0 - 2.0 / tp["diag"][mask] + 1e-12)
+    A, rhs, index = scheme_matrix(s)
+    x = spla.spsolve(A.tocsc(), rhs)
+    g = solve_scheme(leg, s, method="bicgstab", tol=1e-11).g
+    assert np.abs(g.reshape(-1)[index] - x).max() <= 1e-9

@@ -12,9 +12,12 @@ dθ = β dt̃ + dW̃ with β = ω/σ². Its success probability solves
     \qquad g = 1 \text{ on } \partial G \times S^1,
 
 and g = 0 where the drift leaves D (the diffusion is degenerate). Open loop β = 0 gives
-the table g; the optimal law is ω* = σ² ∂θ log g (eq. 5). Closed loop with the bounded
-input, β = sat_{ω_max/σ²}(∂θ log g), gives the success probability h of the saturated
-controller (docs/design.md §2).
+the table g; the optimal law is ω* = σ² ∂θ log g (eq. 5). With a time cost q (per
+second) a leg with ``leg.mu`` = μ = q/σ² > 0 (:func:`car_mu`) solves the equation with
+−μψ added, ψ = E[e^{−μτ̃}; reach G before ∂D] (Feynman–Kac with killing; the chain's
+killing is in :mod:`navtool.core.pde_car_scheme`), and the law is ω* = σ² ∂θ log ψ.
+Closed loop with the bounded input, β = sat_{ω_max/σ²}(∂θ log g), gives the success
+probability h of the saturated controller (docs/design.md §2).
 
 :func:`solve_car` discretises with the monotone Markov chain of
 :mod:`navtool.core.pde_car_scheme` (each heading split between its two bracketing
@@ -50,14 +53,37 @@ from navtool.core.pde_car_scheme import DEFAULT_DIRECTIONS, CarScheme, assemble_
 from navtool.core.pde_car_solvers import build_hierarchy, solve_scheme
 from navtool.core.tables import CanonicalLeg, Table
 
-__all__ = ["solve_car", "subsample_car_table", "car_control", "saturated_turn_drift"]
+__all__ = ["solve_car", "subsample_car_table", "car_control", "saturated_turn_drift",
+           "scheme_text", "car_mu"]
 
 SCHEME = ("Kushner-Dupuis upwind Markov chain: transport split between the two "
           "bracketing of 48 lattice directions, theta central, turn drift upwind, boundary "
           "crossings at true positions; two-grid Richardson table, limited to "
           "[g_h/2, (1+g_h)/2] (v2)")
+#: Appended to SCHEME for a time-cost table (μ > 0): the chain with killing.
+KILLING = "; killing at rate mu added to every node's total rate (time cost)"
 _ORDER_HALF = 1.0 / (np.sqrt(2.0) - 1.0)  # Richardson factor for an order-½ error
 _TINY = 1e-300
+
+
+def scheme_text(mu: float = 0.0) -> str:
+    """The scheme's description: :data:`SCHEME`, with :data:`KILLING` when μ > 0."""
+    return SCHEME + (KILLING if mu > 0 else "")
+
+
+def car_mu(time_cost: float, sigma: float) -> float:
+    r"""The car's canonical killing rate μ = q/σ² for a time cost q (cost per second).
+
+    Canonical time is t̃ = σ²t (κ = v/(σ²ℓ) is the canonical speed), so e^{−qt} =
+    e^{−(q/σ²)t̃}; μ does not depend on the leg's scale ℓ (unlike the integrator's
+    μ = 2qℓ²/σ²). Along a straight run of canonical length d the car spends d/κ
+    canonical time, so the killing costs μd/κ = q·(ℓd/v): q times the real time.
+
+    .. math:: \mu_{\mathrm{car}} = q / \sigma^2
+    """
+    if not (np.isfinite(time_cost) and time_cost >= 0 and sigma > 0):
+        raise ValueError("time_cost must be a finite number >= 0 and sigma > 0")
+    return float(time_cost) / (float(sigma) ** 2)
 
 
 def _check_leg(leg: CanonicalLeg) -> None:
@@ -160,7 +186,9 @@ def solve_car(
     ----------
     leg
         Canonical car leg: ``model == "dubins"``, κ = ``leg.kappa``, superellipse domain
-        with semi-axes (1, b), goal disk ``goal_center``, ``goal_radius``.
+        with semi-axes (1, b), goal disk ``goal_center``, ``goal_radius``; time cost
+        μ = ``leg.mu`` ≥ 0 (the killing rate in canonical time, :func:`car_mu`; 0, the
+        default, is the paper's table, bit for bit).
     cells
         Cells on x over [−1, 1] (even; multiples of 16 make the multigrid deepest).
         y gets the same spacing (the least even number of cells covering [−b, b]).
@@ -192,7 +220,8 @@ def solve_car(
         ``(1, nx, ny, nθ)`` = ∂θ log g (canonical; ω* = σ² ∂θ log g), and ``meta`` with
         scheme, solver, residual, iterations, sweeps, cells, heading_cells, kappa,
         directions, extrapolated, error_estimate (order-½ two-grid bound, see the
-        module docstring), error_estimate_method, seconds, closed_loop.
+        module docstring), error_estimate_method, seconds, closed_loop, and ``mu``
+        when μ > 0 (then ``g`` is ψ and ``scheme`` ends with :data:`KILLING`).
 
     Raises
     ------
@@ -222,7 +251,7 @@ def solve_car(
     control = car_control(grid, g)
     g, control = _extend(scheme, g, control)
     meta = {
-        "scheme": SCHEME,
+        "scheme": scheme_text(leg.mu),
         "solver": result.solver,
         "method": method,
         "residual": float(result.residual),
@@ -243,6 +272,8 @@ def solve_car(
         "seconds": time.perf_counter() - t0,
         "closed_loop": turn_drift is not None,
     }
+    if leg.mu > 0:
+        meta["mu"] = float(leg.mu)
     return Table(leg, grid, g, control, meta)
 
 

@@ -45,7 +45,8 @@ def chain_arrays(scheme) -> tuple:
 
     (unknown, regular, flat offsets of v₁, v₂ per heading ``(nθ, 2)``, direction
     indices ``(nθ, 2)``, regular rates ``(nθ, 2)``, crossing_row, fraction,
-    boundary_value, 1/(2h_θ²), 1/h_θ, β (a dummy in the open loop), closed loop?)
+    boundary_value, 1/(2h_θ²), 1/h_θ, β (a dummy in the open loop), closed loop?,
+    killing rate μ)
     """
     beta = scheme.turn_drift
     closed = beta is not None
@@ -57,15 +58,17 @@ def chain_arrays(scheme) -> tuple:
     ht = scheme.grid.spacing[2]
     return (scheme.unknown, scheme.regular, flat, scheme.heading_dirs,
             scheme.heading_rate, scheme.crossing_row, scheme.fraction, scheme.boundary_value,
-            float(scheme.theta_rate), float(1.0 / ht), beta, bool(closed))
+            float(scheme.theta_rate), float(1.0 / ht), beta, bool(closed),
+            float(scheme.kill_rate))
 
 
 @numba.njit(inline="always")
-def _probs(r1, s1, b1, r2, s2, b2, ap, am):
+def _probs(r1, s1, b1, r2, s2, b2, ap, am, kill):
     """(p₁, p₂, p⁻, p⁺, b, d) of a node from its rates (scalars only, so it inlines).
 
     r₁, r₂: regular-step rates of the heading; s₁, s₂: crossing fractions (0: regular);
-    b₁, b₂: boundary values at the crossings; ap, am: heading jump rates.
+    b₁, b₂: boundary values at the crossings; ap, am: heading jump rates; kill: the
+    killing rate μ of the time cost (added to d; 0.0 leaves d bit for bit).
     """
     inflow = 0.0
     a1 = 0.0
@@ -80,7 +83,7 @@ def _probs(r1, s1, b1, r2, s2, b2, ap, am):
         inflow += r2 * b2
     else:
         a2 = r2
-    dd = r1 + r2 + ap + am
+    dd = r1 + r2 + ap + am + kill
     inv = 1.0 / dd
     return a1 * inv, a2 * inv, am * inv, ap * inv, inflow * inv, dd
 
@@ -99,7 +102,7 @@ def _factor(lo, up, cp, inv_den, z):
 
     Sherman–Morrison with γ = −1 (A = T + u vᵀ, u = (γ, 0, …, 0, −up_{n−1}),
     v = (1, 0, …, 0, −lo₀/γ)), Thomas on T. Strictly diagonally dominant when
-    lo_k + up_k < 1 (the chain leaves the line with positive probability), so no
+    lo_k + up_k < 1 (the chain leaves the line, or dies, with positive probability), so no
     pivoting is needed. Fills cp, inv_den (T's LU), z = T⁻¹u; returns (a₀, 1 + vᵀz).
     """
     n = lo.shape[0]
@@ -134,8 +137,8 @@ def _solve_factored(lo, cp, inv_den, z, a0, den_sm, rhs, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def regular_line_factor(hr, base):
-    """Shared data of the open-loop lines without crossings.
+def regular_line_factor(hr, base, kill=0.0):
+    """Shared data of the open-loop lines without crossings (killing rate ``kill``).
 
     Returns ``(F, a₀, 1 + vᵀz)`` with ``F`` of shape ``(7, nθ)``: rows p₁, p₂, lo (= up),
     cp, inv_den, z of :func:`_factor`, and the total rate d.
@@ -143,7 +146,7 @@ def regular_line_factor(hr, base):
     nt = hr.shape[0]
     F = np.empty((7, nt))
     for k in range(nt):
-        d = hr[k, 0] + hr[k, 1] + 2.0 * base
+        d = hr[k, 0] + hr[k, 1] + 2.0 * base + kill
         F[0, k] = hr[k, 0] / d
         F[1, k] = hr[k, 1] / d
         F[2, k] = base / d
@@ -165,7 +168,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
     With ``rhs_is_b`` the right-hand side is the scheme's b, formed on the fly (``rhs``
     is not read).
     """
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     F, a0r, densm = reg
     nx, ny, nt = g.shape
     gf = g.reshape(-1)
@@ -205,7 +208,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
                     p1, p2, pm, pp, bk, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
                                                    hr[k, 1], frac[rw, o2], bval[rw, o2],
-                                                   ap, am)
+                                                   ap, am, kill)
                     v = bk if rhs_is_b else rf[b + k]
                     if p1 != 0.0:
                         v += p1 * gf[b + k + fo1[k]]
@@ -223,7 +226,7 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
 @numba.njit(cache=True, nogil=True)
 def apply_operator(g, chain, reg, out):
     """Compute out = (I − P) g on unknown nodes, 0 on fixed nodes."""
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     F = reg[0]
     fp1 = F[0]
     fp2 = F[1]
@@ -258,7 +261,7 @@ def apply_operator(g, chain, reg, out):
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
                     p1, p2, pm, pp, _, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
                                                   hr[k, 1], frac[rw, o2], bval[rw, o2],
-                                                  ap, am)
+                                                  ap, am, kill)
                     v = gf[b + k] - pm * gf[b + km] - pp * gf[b + kp]
                     if p1 != 0.0:
                         v -= p1 * gf[b + k + fo1[k]]
@@ -275,7 +278,7 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
     is not read).
     """
     apply_operator(g, chain, reg, out)
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     of = out.reshape(-1)
     rf = rhs.reshape(-1)
     nx, ny, nt = g.shape
@@ -302,7 +305,7 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
                     o2 = hd[k, 1]
                     ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
                     bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
+                                hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
                     v = bk - of[b + k]
                     of[b + k] = v
                     s += v * v
@@ -312,7 +315,7 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
 @numba.njit(cache=True, nogil=True)
 def dot_b(v, chain):
     """Σ b·v over the nodes (b formed on the fly; 0 on regular and fixed nodes)."""
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     nx, ny, nt = v.shape
     s = 0.0
     for i in range(nx):
@@ -325,7 +328,7 @@ def dot_b(v, chain):
                 o2 = hd[k, 1]
                 ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
                 bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                            hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
+                            hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
                 s += bk * v[i, j, k]
     return s
 
@@ -333,7 +336,7 @@ def dot_b(v, chain):
 @numba.njit(cache=True, nogil=True)
 def boundary_rhs(chain, out):
     """The one-step probability b of jumping onto ∂G (0 at fixed and regular nodes)."""
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     nx, ny, nt = out.shape
     for i in range(nx):
         for j in range(ny):
@@ -347,13 +350,13 @@ def boundary_rhs(chain, out):
                 o2 = hd[k, 1]
                 ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
                 out[i, j, k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                      hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[4]
+                                      hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
 
 
 @numba.njit(cache=True, nogil=True)
 def _line_rates(chain, i, j, out):
     """out[k] = d at node (i, j, k) (an unknown node), computed from the rates."""
-    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed = chain
+    unknown, regular, fo, hd, hr, row, frac, bval, base, inv_ht, beta, closed, kill = chain
     nt = out.shape[0]
     rw = row[i, j]
     for k in range(nt):
@@ -361,7 +364,7 @@ def _line_rates(chain, i, j, out):
         o2 = hd[k, 1]
         ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
         out[k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                        hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am)[5]
+                        hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[5]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -48,6 +48,23 @@ them as full arrays (tests, the sparse matrix of :func:`scheme_matrix`).
 
 Unknown nodes are the nodes in D \ Ḡ; the other nodes carry fixed values (1 in Ḡ,
 0 outside D) and the identity row g = value.
+
+Time cost (:mod:`navtool.core.time_cost`, docs/law.md). With the running cost
+q + ½|ω|²/σ² the value is V = −log ψ, ψ = E[e^{−qτ}; reach G before ∂D] (Feynman–Kac
+with killing). In canonical time t̃ = σ²t the killing rate is μ = q/σ² (the energy
+½|ω|²/σ² dt is ½β² dt̃ with β = ω/σ², so the log transform is the canonical one), and
+ψ solves the equation above with −μψ added. The chain gets the same term as a jump to
+a cemetery state at rate μ: with d the total jump rate of a node (the chain's
+interpolation interval is Δt = 1/d, Kushner–Dupuis)
+
+.. math:: \psi(x) = \sum_y \frac{a(x, y)}{d(x) + \mu}\,\psi(y)
+          = \frac{1}{1 + \mu\,\Delta t(x)} \sum_y p(x, y)\,\psi(y),
+
+the exact killing of the continuous-time chain (the holding time is exponential with
+rate d, the cemetery clock with rate μ), and 1/(1 + μΔt) = e^{−μΔt} + O(Δt²). The
+chain stays monotone and becomes sub-stochastic (0 ≤ ψ ≤ g ≤ 1); every row gains
+diagonal dominance μ/(d + μ), so none of the solvers converges slower. μ = 0 adds 0.0
+to d: the paper's chain, bit for bit.
 """
 
 from __future__ import annotations
@@ -142,6 +159,10 @@ class CarScheme:
         share one tridiagonal factorisation in the open loop).
     directions
         Number of lattice directions (see :func:`assemble_car_scheme`).
+    kill_rate
+        μ ≥ 0, the killing rate of the time cost (canonical units, 0: the paper's
+        chain): it is added to every unknown node's total rate d, so the chain dies
+        with probability μ/(d + μ) at each jump (module notes, "Time cost").
     """
 
     grid: UniformGrid
@@ -157,6 +178,7 @@ class CarScheme:
     turn_drift: np.ndarray | None
     regular: np.ndarray
     directions: int = DEFAULT_DIRECTIONS
+    kill_rate: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -402,7 +424,8 @@ def assemble_car_scheme(
     Parameters
     ----------
     leg
-        A car leg (``model == "dubins"``), κ = ``leg.kappa``.
+        A car leg (``model == "dubins"``), κ = ``leg.kappa``, killing rate μ =
+        ``leg.mu`` (the time cost in canonical units, module notes).
     grid
         A grid from :func:`car_grid` (or a coarsening of one).
     turn_drift
@@ -439,7 +462,8 @@ def assemble_car_scheme(
     regular = unknown & ~crossing
     beta = _turn_drift_on_nodes(turn_drift, grid)
     return CarScheme(grid, unknown, fixed, offsets, heading_dirs, heading_rate, row,
-                     fraction, boundary_value, 0.5 / ht**2, beta, regular, int(directions))
+                     fraction, boundary_value, 0.5 / ht**2, beta, regular, int(directions),
+                     float(leg.mu))
 
 
 def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
@@ -450,8 +474,9 @@ def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
     dict
         ``p1``, ``p2`` (to p + h v₁, p + h v₂; 0 where the step crosses a boundary),
         ``pm``, ``pp`` (to θ ∓ h_θ), ``b`` (one-step probability of reaching ∂G; the
-        fixed value at fixed nodes) and ``diag`` (the total rate d; 1 at fixed nodes),
-        each ``(nx, ny, nθ)``.
+        fixed value at fixed nodes) and ``diag`` (the total rate d, killing μ included;
+        1 at fixed nodes), each ``(nx, ny, nθ)``. With μ > 0 the probabilities of a
+        node sum to 1 − μ/d (the rest is the cemetery).
     """
     nx, ny, nt = scheme.shape
     ht = scheme.grid.spacing[2]
@@ -478,7 +503,7 @@ def transition_probabilities(scheme: CarScheme) -> dict[str, np.ndarray]:
     else:
         ap = base + np.maximum(scheme.turn_drift, 0.0) / ht
         am = base + np.maximum(-scheme.turn_drift, 0.0) / ht
-    d = total + ap + am
+    d = total + ap + am + scheme.kill_rate
     mask = scheme.unknown[:, :, None]
     return {
         "p1": np.where(mask, p[0] / d, 0.0),

@@ -90,7 +90,8 @@ class Level:
     def __init__(self, scheme: CarScheme):
         self.scheme = scheme
         self.chain = chain_arrays(scheme)
-        self.reg = regular_line_factor(scheme.heading_rate, scheme.theta_rate)
+        self.reg = regular_line_factor(scheme.heading_rate, scheme.theta_rate,
+                                       scheme.kill_rate)
         self.mask = scheme.unknown[:, :, None]
         self._buffers: dict[str, np.ndarray] = {}
         self._lu = None

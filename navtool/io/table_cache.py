@@ -63,7 +63,8 @@ def spec_key(leg: CanonicalLeg, cells: int, heading_cells: int = 0,
     """
     from navtool.core import pde_car, pde_integrator
 
-    scheme = pde_car.SCHEME if leg.model == "dubins" else pde_integrator.SCHEME
+    scheme = (pde_car.scheme_text(leg.mu) if leg.model == "dubins"
+              else pde_integrator.SCHEME)
     spec = {"cache": CACHE_VERSION, "leg": leg.to_json(), "cells": int(cells),
             "heading_cells": int(heading_cells), "scheme": scheme,
             "wall_push": float(wall_push)}
