@@ -45,6 +45,11 @@ ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
 ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
 ACCURACY_FINE = {5.0: ((512, 128),)}
 ACCURACY_D16 = ((128, 64), (256, 64))  # the previous 16-direction chain, for comparison
+#: Time-cost (killing) rate μ per κ of the ψ accuracy rows: about half of g killed at
+#: κ = 0.05 (long canonical hitting times), a quarter at κ = 5.
+TIME_COST_MU = {0.05: 0.01, 5.0: 1.0}
+TIME_COST_GRIDS = ((64, 32), (128, 64))
+TIME_COST_PATHS = 100_000
 FK_PATHS = 1_000_000
 STATES = 20
 TOL_DELTAS = (0.01, 0.03, 0.1)
@@ -158,9 +163,13 @@ def solve_rows(ilu_cap: float = ILU_CAP_SECONDS) -> list[dict]:
 
 
 def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
-                  count: int = STATES) -> dict:
+                  count: int = STATES, mu: float = 0.0) -> dict:
     """Max |g − p̂| at the reference states of a case, per grid, with and without
-    extrapolation (g at grid nodes: no interpolation)."""
+    extrapolation (g at grid nodes: no interpolation).
+
+    ``mu`` > 0: the time-cost table ψ (leg.mu = μ) against the reference with killing
+    e^{−μτ} (tests/car_fk_reference.py), at the same states (chosen at μ = 0).
+    """
     import numpy as np
     from scipy.stats import beta as beta_dist
 
@@ -172,12 +181,17 @@ def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
     leg = _leg(kappa, b)
     states = lattice_states(leg, count, state_seed(b, kappa))
     t0 = time.perf_counter()
-    k, running = fk_counts(leg, states, paths, fk_seed(b, kappa))
+    k, running = fk_counts(leg, states, paths, fk_seed(b, kappa), mu=mu)
     fk_seconds = time.perf_counter() - t0
+    if mu > 0:
+        from dataclasses import replace
+
+        leg = replace(leg, mu=mu)
     lo = np.where(k > 0, beta_dist.ppf(0.025, k, paths - k + 1), 0.0)
     hi = np.where(k < paths, beta_dist.ppf(0.975, k + 1, paths - k), 1.0)
     p = k / paths
-    out = {"b": b, "kappa": kappa, "states": states.tolist(), "fk_estimate": p.tolist(),
+    out = {"b": b, "kappa": kappa, "mu": mu, "states": states.tolist(),
+           "fk_estimate": p.tolist(),
            "fk_paths": paths, "fk_dt": reference_dt(kappa), "fk_running": int(running.sum()),
            "fk_halfwidth_max": float(np.max((hi - lo) / 2)), "fk_seconds": fk_seconds,
            "grids": {}}
@@ -230,8 +244,15 @@ def run(ilu_cap: float = ILU_CAP_SECONDS) -> dict:
            "rows": solve_rows(ilu_cap)}
     out["accuracy"] = [accuracy_case(b, k, ACCURACY_GRIDS + ACCURACY_FINE.get(k, ()))
                        for b, k in ACCURACY_CASES]
+    out["accuracy_time_cost"] = time_cost_accuracy()
     out["kappa_tolerance"] = kappa_tolerance()
     return out
+
+
+def time_cost_accuracy(paths: int = TIME_COST_PATHS) -> list[dict]:
+    """ψ (μ > 0) against Feynman–Kac with killing, per case (``accuracy_case(mu=...)``)."""
+    return [accuracy_case(b, k, TIME_COST_GRIDS, paths=paths, mu=TIME_COST_MU[k])
+            for b, k in ACCURACY_CASES]
 
 
 def summary(result: dict) -> list[tuple[str, object]]:
@@ -254,4 +275,8 @@ def summary(result: dict) -> list[tuple[str, object]]:
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(), indent=1))
+    if sys.argv[1:] == ["--time-cost"]:  # only the ψ accuracy rows (results/pde_car_time_cost.json)
+        print(json.dumps({"benchmark": "pde_car time cost",
+                          "accuracy_time_cost": time_cost_accuracy()}, indent=1))
+    else:
+        print(json.dumps(run(), indent=1))

@@ -6,7 +6,13 @@ navtool's PDE solver or its simulator. In canonical units the uncontrolled car i
 .. math:: dx = \kappa\cos\theta\,dt,\quad dy = \kappa\sin\theta\,dt,\quad d\theta = dW,
 
 and g(q) = P^q[the path reaches the closed goal disk before leaving the superellipse]
-(paper eq. 8–9). The paths are integrated by Strang splitting: a heading kick of
+(paper eq. 8–9). With a time cost μ > 0 (killing, the car's ψ of navtool.core.pde_car)
+a hitting path with canonical hitting time τ (the step count plus the fraction of the
+last step at which the segment meets the disk, times dt) survives with probability
+e^{−μτ}: it is counted as a hit when a fresh uniform U < e^{−μτ} (so the counts are
+Bernoulli(ψ) and Clopper–Pearson applies), and the weights e^{−μτ} are summed too
+(ψ's plain Monte Carlo mean). U is drawn only when μ > 0, so μ = 0 keeps the streams
+and counts of the paper's estimate. The paths are integrated by Strang splitting: a heading kick of
 variance dt/2, a straight segment of length κ dt, a kick of dt/2 (consecutive half
 kicks merged), which is second order in dt for the law of the path (the frozen-heading
 Euler step is first order); the goal is hit when a segment meets the disk (the
@@ -72,7 +78,8 @@ def _level(x, y, a, b, p):
 
 
 @numba.njit(parallel=True, cache=True)
-def _kernel(starts, n, dt, kappa, a, b, p, cx, cy, r, max_steps, seed, hits, running):
+def _kernel(starts, n, dt, kappa, a, b, p, cx, cy, r, max_steps, seed, mu, hits, weight,
+            running):
     total = starts.shape[0] * n
     sq = math.sqrt(dt)
     step = kappa * dt
@@ -91,7 +98,8 @@ def _kernel(starts, n, dt, kappa, a, b, p, cx, cy, r, max_steps, seed, hits, run
             th = starts[q, 2]
             kick = math.sqrt(0.5 * dt)
             done = False
-            for _ in range(max_steps):
+            hit_time = 0.0
+            for n_step in range(max_steps):
                 if has:
                     nrm = spare
                     has = False
@@ -129,15 +137,23 @@ def _kernel(starts, n, dt, kappa, a, b, p, cx, cy, r, max_steps, seed, hits, run
                         else:
                             hi = mid
                     hits[m] = 1 if tg <= hi else 0
+                    hit_time = (n_step + tg) * dt
                     done = True
                     break
                 if tg <= 1.0:
                     hits[m] = 1
+                    hit_time = (n_step + tg) * dt
                     done = True
                     break
                 x += dx
                 y += dy
             running[m] = 0 if done else 1
+            weight[m] = float(hits[m])
+            if mu > 0.0 and hits[m] == 1:
+                w = math.exp(-mu * hit_time)
+                weight[m] = w
+                if _uniform(s) >= w:
+                    hits[m] = 0
 
 
 def reference_dt(kappa: float) -> float:
@@ -146,23 +162,30 @@ def reference_dt(kappa: float) -> float:
 
 
 def fk_counts(leg, states, n: int, seed: int, dt: float | None = None,
-              t_max: float = 1e4) -> tuple[np.ndarray, np.ndarray]:
+              t_max: float = 1e4, mu: float = 0.0, weights: bool = False):
     """Hits and still-running paths (at ``t_max``) of ``n`` paths from each state.
 
     ``leg`` is a canonical car leg (:class:`navtool.core.tables.CanonicalLeg`), whose
-    domain is centred at the origin and unrotated; ``states`` is ``(P, 3)``.
+    domain is centred at the origin and unrotated; ``states`` is ``(P, 3)``. With
+    ``mu`` > 0 a hit survives the killing with probability e^{−μτ} (module notes), so
+    k/n estimates ψ; ``weights=True`` also returns the per-state sums of e^{−μτ} over
+    the hitting paths (ψ's weighted estimate; with μ = 0, the hit counts).
     """
     starts = np.ascontiguousarray(np.atleast_2d(states), dtype=np.float64)
     dt = reference_dt(leg.kappa) if dt is None else dt
     total = starts.shape[0] * n
     hits = np.zeros(total, dtype=np.uint8)
     running = np.zeros(total, dtype=np.uint8)
+    weight = np.zeros(total)
     a, b = (float(v) for v in leg.semi_axes)
     cx, cy = (float(v) for v in leg.goal_center)
     _kernel(starts, int(n), float(dt), float(leg.kappa), a, b, float(leg.exponent), cx, cy,
-            float(leg.goal_radius), int(t_max / dt) + 1, int(seed), hits, running)
+            float(leg.goal_radius), int(t_max / dt) + 1, int(seed), float(mu), hits,
+            weight, running)
     k = hits.reshape(-1, n).sum(axis=1, dtype=np.int64)
     u = running.reshape(-1, n).sum(axis=1, dtype=np.int64)
+    if weights:
+        return k, u, weight.reshape(-1, n).sum(axis=1)
     return k, u
 
 

@@ -65,12 +65,33 @@ def test_bad_time_cost_is_one_line_naming_the_field(tmp_path, law, field, words)
     assert not (tmp_path / "p.json").exists()
 
 
-def test_car_time_cost_is_refused_for_now(tmp_path):
+def test_car_takes_time_cost_and_refuses_nominal_speed(tmp_path):
     car = (REPO / "missions" / "car_corridor.toml").read_text()
-    path = with_law(tmp_path, "time_cost = 0.5", car, "car.toml")
+    m = load_mission(with_law(tmp_path, "time_cost = 0.5", car, "car.toml"))
+    assert m.law.time_cost == 0.5 and m.law.nominal_speed is None
+    path = with_law(tmp_path, "nominal_speed = 0.02", car, "car2.toml")
     with pytest.raises(InputError) as exc:
         load_mission(path)
-    assert exc.value.field == "law.time_cost" and "single integrator" in str(exc.value)
+    assert exc.value.field == "law.nominal_speed" and "time_cost" in str(exc.value)
+    r = run("plan", path, "-o", tmp_path / "p.json")
+    assert r.exit_code == 1 and len(r.output.strip().splitlines()) == 1, r.output
+    assert "law.nominal_speed" in r.output and not (tmp_path / "p.json").exists()
+
+
+def test_car_margin_leg_carries_mu_and_its_own_kappa():
+    from navtool.core.control import margin_leg, time_cost_resolution
+    from navtool.core.models import DubinsCar, car_kappa
+    from navtool.core.tables import CanonicalLeg
+
+    model = DubinsCar(speed=0.02, sigma=0.25, input_bound=0.5)
+    leg = CanonicalLeg("dubins", 2, (1.0, 0.3), 4.0, (0.55, 0.0), 0.05, 1.5)
+    for margin in (0.0, 0.02):
+        law, lam = margin_leg(leg, 0.4, margin, model, time_cost=0.1)
+        assert law.mu == pytest.approx(0.1 / 0.25**2)  # μ = q/σ², scale-free
+        assert law.kappa == pytest.approx(car_kappa(0.02, 0.25, 0.4 / lam))
+        # decay of log ψ per cell along a straight run: (μ/κ)h = q·h_world/v
+        assert time_cost_resolution(law, 128) == pytest.approx(
+            0.1 * (2 * 0.4 / lam / 128) / 0.02)
 
 
 def test_plan_file_time_cost_is_validated(tmp_path):

@@ -68,7 +68,10 @@ it at λy with λ = ℓ/ℓ_δ (:class:`~navtool.core.tables.PlacedTable`).
 Time cost (:mod:`navtool.core.time_cost`, docs/law.md "Paying for time"): with
 ``LawSpec.time_cost`` q > 0 every leg's law table (also at δ = 0) solves the screened
 problem at its own μ = 2qℓ_δ²/σ², on a grid that resolves ψ's decay length
-(:func:`law_cells`: √μ h ≤ :data:`TIME_COST_RATE_CELL`, up to 512 cells in 2-D).
+(:func:`law_cells`: √μ h ≤ :data:`TIME_COST_RATE_CELL`, up to 512 cells in 2-D). A
+car leg's law table is the killed chain at μ = q/σ² and its own κ
+(:func:`navtool.core.pde_car.car_mu`; the same :data:`CAR_LAW_CELLS` grid, whose decay
+per cell (μ/κ)h, :func:`time_cost_resolution`, must stay ≤ :data:`TIME_COST_MAX_RATE_CELL`).
 """
 
 from __future__ import annotations
@@ -224,7 +227,13 @@ def law_cells(leg: CanonicalLeg, scale: float, sigma: float, bound: float) -> in
 
 
 def time_cost_resolution(leg: CanonicalLeg, cells: int) -> float:
-    """√μ·h of a time-cost law table (h = 2/cells): its decay per cell (0 for μ = 0)."""
+    """The decay of log ψ per cell of a time-cost law table (h = 2/cells; 0 for μ = 0).
+
+    Integrator: √μ·h. Car: (μ/κ)·h, the killing along a straight run at the canonical
+    speed κ (q·h·ℓ/v in world units).
+    """
+    if leg.model == "dubins":
+        return leg.mu / float(leg.kappa) * 2.0 / cells
     return math.sqrt(leg.mu) * 2.0 / cells
 
 
@@ -252,7 +261,8 @@ def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None,
 
     placed at scale ℓ_δ = ℓ(1 − δ'), so λ = 1/(1 − δ'). The car's leg gets its own
     κ = v/(σ²ℓ_δ) when ``model`` is given; with a time cost q > 0 (``model`` needed)
-    the integrator's leg gets μ = 2qℓ_δ²/σ² (:mod:`navtool.core.time_cost`).
+    the integrator's leg gets μ = 2qℓ_δ²/σ² (:mod:`navtool.core.time_cost`), the car's
+    μ = q/σ² (:func:`navtool.core.pde_car.car_mu`; its κ at ℓ_δ also for δ = 0).
 
     Raises
     ------
@@ -264,9 +274,12 @@ def margin_leg(leg: CanonicalLeg, scale: float, margin: float, model=None,
     if time_cost > 0:
         if model is None:
             raise ValueError("a time cost needs the model for its mu")
-        if leg.model == "dubins":
-            raise ValueError("the time cost is not available for the car yet")
         shrunk, lam = margin_leg(leg, scale, margin, model)
+        if leg.model == "dubins":
+            from navtool.core.pde_car import car_mu
+
+            kappa = car_kappa(model.speed, model.sigma, scale / lam)
+            return replace(shrunk, kappa=kappa, mu=car_mu(time_cost, model.sigma)), lam
         return replace(shrunk, mu=canonical_mu(time_cost, scale / lam, model.sigma)), lam
     if margin == 0.0:
         return leg, 1.0

@@ -665,7 +665,9 @@ def _time_cost(ck, lw: dict, vehicle) -> tuple[float, float | None]:
     """(q, nominal speed or None) from ``[law]``: ``time_cost`` or ``nominal_speed``.
 
     q = v²/(2σ²) (navtool.core.time_cost); the speed must not exceed the vehicle's input
-    bound (the law would sit on its bound). The car's time cost is not available yet.
+    bound (the law would sit on its bound). The car takes ``time_cost`` only: its speed
+    is fixed, so a nominal speed means nothing for it (its q enters the chain as the
+    killing rate q/σ², navtool.core.pde_car.car_mu).
     """
     from navtool.core.time_cost import nominal_speed, time_cost_from_speed
 
@@ -675,10 +677,12 @@ def _time_cost(ck, lw: dict, vehicle) -> tuple[float, float | None]:
     if "time_cost" not in lw and "nominal_speed" not in lw:
         return 0.0, None
     key = "law.time_cost" if "time_cost" in lw else "law.nominal_speed"
+    if key == "law.nominal_speed" and isinstance(vehicle, DubinsCar):
+        raise ck.fail(key, "the car's speed is fixed (vehicle.speed); expected "
+                      "law.time_cost (cost per second) instead")
     value = ck.nonnegative(lw[key.split(".")[1]], key)
-    if value > 0 and isinstance(vehicle, DubinsCar):
-        raise ck.fail(key, "the time cost is available for the single integrator only "
-                      "(the car's is not implemented yet); remove it")
+    if isinstance(vehicle, DubinsCar):
+        return value, None
     if key == "law.time_cost":
         q, speed = value, None
     else:

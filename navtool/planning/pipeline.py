@@ -36,7 +36,7 @@ from navtool.core.control import (
 )
 from navtool.core.models import DubinsCar, car_kappa
 from navtool.core.tables import PlacedTable
-from navtool.core.time_cost import canonical_mu, fit_cost_bound
+from navtool.core.time_cost import canonical_mu, fit_cost_bound, goal_distance
 from navtool.io.plan_file import PLAN_FORMAT, vehicle_to_json
 from navtool.io.table_file import table_sha256
 
@@ -99,13 +99,18 @@ def leg_laws(placements, model, spec: LawSpec, workers: int = 2,
         if time_cost_resolution(law_leg, cells) > TIME_COST_MAX_RATE_CELL:
             from navtool.errors import PlanningError
 
+            if isinstance(model, DubinsCar):
+                length, what = model.speed / spec.time_cost, "v/q"
+            else:
+                length, what = model.sigma / math.sqrt(2.0 * spec.time_cost), "sigma^2/v"
             raise PlanningError(
                 f"leg {k + 1}: its law table cannot resolve the time cost: psi falls by "
                 f"e^-{time_cost_resolution(law_leg, cells):.3g} per cell at {cells} cells "
-                f"(at most e^-{TIME_COST_MAX_RATE_CELL:g}; the decay length sigma^2/v = "
-                f"{model.sigma / math.sqrt(2.0 * spec.time_cost):.3g} m against a cell of "
-                f"{2.0 * tr.scale / lam / cells:.3g} m); lower [law] nominal_speed or "
-                "time_cost")
+                f"(at most e^-{TIME_COST_MAX_RATE_CELL:g}; the decay length {what} = "
+                f"{length:.3g} m against a cell of "
+                f"{2.0 * tr.scale / lam / cells:.3g} m); lower [law] "
+                + ("time_cost" if isinstance(model, DubinsCar)
+                   else "nominal_speed or time_cost"))
         push = 0.0 if isinstance(model, DubinsCar) else \
             wall_push(model.sigma, bound, tr.scale / lam)
         jobs.append((margin, law_leg, lam, cells, push))
@@ -135,7 +140,10 @@ def _cost_function(catalog, shapes, model, time_cost: float = 0.0
 
     With a time cost q > 0 the cost takes the placement's scale ℓ and is
     max(−log g, V_free,μ) with μ = 2qℓ²/σ² (navtool.core.time_cost.fit_cost_bound: a
-    lower bound of −log ψ_μ, exact in both limits).
+    lower bound of −log ψ_μ, exact in both limits). For the car it is
+    max(−log g, q ℓ d_G/v), d_G the canonical distance to the goal disk: the car moves
+    at its fixed speed v, so its hitting time is at least ℓ d_G/v and ψ ≤ e^{−qℓd_G/v}
+    (the simplest valid lower bound of −log ψ; the heading is not used).
     """
     tables = []
     for shape in shapes:
@@ -161,6 +169,12 @@ def _cost_function(catalog, shapes, model, time_cost: float = 0.0
 
     def combined(k: int, points: np.ndarray, scale: float) -> np.ndarray:
         leg = tables[k].leg
+        if leg.model == "dubins":
+            # the car runs at its fixed speed v: τ ≥ (distance to the goal disk)/v, so
+            # ψ ≤ min(g, e^{−q τ_min}) and −log ψ ≥ max(−log g, q ℓ d_G / v)
+            d_g = goal_distance(leg.goal_center, leg.goal_radius,
+                                np.atleast_2d(np.asarray(points, dtype=float))[:, :2])
+            return np.maximum(cost(k, points), time_cost * scale * d_g / model.speed)
         mu = canonical_mu(time_cost, scale, model.sigma)
         return fit_cost_bound(cost(k, points), mu, leg.dim, leg.goal_center,
                               leg.goal_radius, points)
@@ -308,9 +322,12 @@ def assemble_plan(mission, catalog, fitted: Fitted, *, margins: list[float] | No
                     "used": getattr(path, "planner", mission.planner.name)},
         "catalog": {"objective": "min expected cost -log g at the start waypoint"
                     if spec.time_cost == 0 else
-                    "min expected cost at the start waypoint, max(-log g, free-space "
-                    "-log psi_mu) with mu = 2 q l^2 / sigma^2 (a lower bound of "
-                    "-log psi_mu)",
+                    ("min expected cost at the start waypoint, max(-log g, q l d_G / v) "
+                     "(the car's least time to the goal; a lower bound of -log psi)"
+                     if isinstance(model, DubinsCar) else
+                     "min expected cost at the start waypoint, max(-log g, free-space "
+                     "-log psi_mu) with mu = 2 q l^2 / sigma^2 (a lower bound of "
+                     "-log psi_mu)"),
                     "shapes_considered": len(shapes)},
     }
     return plan, t3 - t2
