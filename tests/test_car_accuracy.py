@@ -87,3 +87,38 @@ def test_fine_grid_within_0p003_of_feynman_kac(b, kappa):
     g = solve_car(leg_of(b, kappa), cells, nt, extrapolate=extrapolate).evaluate(states)[0]
     worst = np.abs(g - k / paths).max()
     assert worst <= bound, worst
+
+
+#: Time cost: killing rate μ per κ (benchmarks/bench_pde_car.py TIME_COST_MU), and the
+#: max |ψ − p̂| of the 64²×32 ψ table at the 20 benchmark states measured against the
+#: reference with killing (benchmarks/results/pde_car_time_cost.json, 100 000 paths,
+#: grid "64x32"), per (b, κ); that run's largest Clopper–Pearson half-width (95 %).
+TIME_COST_MU = {0.05: 0.01, 5.0: 1.0}
+MEASURED_64_MU = {(1.0, 0.05): 0.0122, (0.3, 0.05): 0.0233, (1.0, 5.0): 0.0280,
+                  (0.3, 5.0): 0.0537}
+MEASURED_HALFWIDTH_MU = 0.0031
+
+
+@pytest.mark.parametrize(("b", "kappa"), list(MEASURED_64_MU))
+def test_time_cost_table_within_measured_error_of_feynman_kac_with_killing(b, kappa):
+    """ψ = E[e^{−μτ}; reach G before ∂D]: the killed chain against the killed reference.
+
+    The reference counts a hit as a success with probability e^{−μτ} (its own uniform),
+    so its counts are Bernoulli(ψ) and the Clopper–Pearson bound applies.
+    """
+    from dataclasses import replace
+
+    mu = TIME_COST_MU[kappa]
+    leg = leg_of(b, kappa)
+    states = lattice_states(leg, 6, state_seed(b, kappa))
+    paths = 20_000
+    k, running = fk_counts(leg, states, paths, fk_seed(b, kappa), mu=mu)
+    assert running.sum() == 0
+    k0, _ = fk_counts(leg, states, paths, fk_seed(b, kappa))
+    psi = solve_car(replace(leg, mu=mu), 64, 32).evaluate(states)[0]
+    bound = MEASURED_64_MU[(b, kappa)] + MEASURED_HALFWIDTH_MU
+    lo, hi = clopper_pearson(k, paths, ALPHA / len(states))
+    for i in range(len(states)):
+        assert lo[i] - bound <= psi[i] <= hi[i] + bound, (i, states[i], psi[i], k[i] / paths)
+    # the killing is felt: ψ below g by ≥ 0.02 somewhere (far beyond both intervals)
+    assert np.max(k0 - k) / paths >= 0.02
