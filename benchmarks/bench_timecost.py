@@ -7,7 +7,9 @@ q = v²/(2σ²) = 8 per second). For each: the plan (seconds, law-table seconds)
 seconds, success and its anytime-valid lower bound, mission-time quantiles, and per leg
 the input effort (mean energy ∫½|u|²/σ² dt), the mean time, the saturated share and
 the largest input. Then ``plan --require 0.99`` on the fast mission (rounds, paths,
-verdict, seconds).
+verdict, seconds). Last, the car corridor with and without a time cost
+(missions/car_corridor.toml, car_corridor_fast.toml: q = 0.1 per second), certified
+the same way.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 MISSIONS = {"q=0 (paper's cost)": "missions/two_disks.toml",
             "v=0.2 m/s (q=8/s)": "missions/two_disks_fast.toml"}
+CAR_MISSIONS = {"car q=0": "missions/car_corridor.toml",
+                "car q=0.1/s": "missions/car_corridor_fast.toml"}
 PATHS = 2048
 SEED = 1
 
@@ -88,7 +92,8 @@ def run() -> dict:
     return {"paths": PATHS, "seed": SEED, "laws": laws,
             "median_time_ratio": fast["mission_time_q50"] / slow["mission_time_q50"],
             "certify_seconds_ratio": fast["certify_seconds"] / slow["certify_seconds"],
-            "require_fast": _require()}
+            "require_fast": _require(),
+            "car": {name: _one(path) for name, path in CAR_MISSIONS.items()}}
 
 
 def summary(result: dict) -> list[tuple[str, object]]:
@@ -102,6 +107,10 @@ def summary(result: dict) -> list[tuple[str, object]]:
         rows.append((f"{name}: input effort (sum of leg energies) / max saturated share",
                      f"{r['energy_total']:.3g} / {r['saturated_share_max']:.2g}"))
     rows.append(("median mission time, v=0.2 / q=0", f"{result['median_time_ratio']:.4f}"))
+    for name, r in result.get("car", {}).items():
+        rows.append((f"{name}: median / q90 mission time [s], success [lower bound]",
+                     f"{r['mission_time_q50']:.1f} / {r['mission_time_q90']:.1f}, "
+                     f"{r['success']:.4f} [{r['lower_bound']:.4f}]"))
     req = result["require_fast"]
     rows.append(("two_disks_fast plan --require 0.99: verdict / rounds / paths / s",
                  f"{req['decision']} / {req['rounds']} / {req['paths']} / "
