@@ -272,12 +272,17 @@ def summary(result: dict) -> list[tuple[str, object]]:
                          if " " not in g and not g.startswith(("64x", "128x32")))
         rows.append((f"car max error vs Feynman–Kac, b={a['b']:g} κ={a['kappa']:g} "
                      f"(20 states, FK ±{a['fk_halfwidth_max']:.4f})", best))
+    for a in result.get("accuracy_time_cost", []):
+        grids = ", ".join(f"{g} {v['max_abs_error']:.4f}" for g, v in a["grids"].items()
+                          if " " not in g)
+        rows.append((f"car ψ max error vs Feynman–Kac with killing, b={a['b']:g} "
+                     f"κ={a['kappa']:g} μ={a['mu']:g} (FK ±{a['fk_halfwidth_max']:.4f})",
+                     grids))
     return rows
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--time-cost"]:  # only the ψ accuracy rows (results/pde_car_time_cost.json)
-        print(json.dumps({"benchmark": "pde_car time cost",
-                          "accuracy_time_cost": time_cost_accuracy()}, indent=1))
+    if sys.argv[1:] == ["--time-cost"]:  # only the ψ accuracy rows (run() has them too)
+        print(json.dumps({"accuracy_time_cost": time_cost_accuracy()}, indent=1))
     else:
         print(json.dumps(run(), indent=1))

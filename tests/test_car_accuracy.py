@@ -98,7 +98,7 @@ def test_fine_grid_within_0p003_of_feynman_kac(b, kappa):
 
 #: Time cost: killing rate μ per κ (benchmarks/bench_pde_car.py TIME_COST_MU), and the
 #: max |ψ − p̂| of the 64²×32 ψ table at the 20 benchmark states measured against the
-#: reference with killing (benchmarks/results/pde_car_time_cost.json, 100 000 paths,
+#: reference with killing (benchmarks/results/pde_car.json, accuracy_time_cost, 100 000 paths,
 #: grid "64x32"), per (b, κ); that run's largest Clopper–Pearson half-width (95 %).
 TIME_COST_MU = {0.05: 0.01, 5.0: 1.0}
 MEASURED_64_MU = {(1.0, 0.05): 0.0122, (0.3, 0.05): 0.0233, (1.0, 5.0): 0.0280,
