@@ -15,13 +15,19 @@
   ``tests/car_fk_reference.lattice_states`` (grid nodes ≥ 3 goal radii from the goal
   centre, a pilot estimate of g in [0.03, 0.97]) against that module's Feynman–Kac
   estimate with 10⁶ paths each (Clopper–Pearson 95% half-width ≤ 0.001), for
-  grids 64²×32 … 256²×64 (and 512²×128 at κ = 5), extrapolated (the default) and not,
-  and the previous 16-direction chain at 128²×64 and 256²×64.
-  The tests (tests/test_car_accuracy.py) use the same states and seeds.
+  grids 64²×32 … 256²×64 (and the fine grids of ``ACCURACY_FINE`` at κ = 5: 512²×128,
+  and 1024²×256 on the b = 0.3 corridor), extrapolated (the default) and not, and the
+  previous 16-direction chain at 128²×64 and 256²×64. The fine grids are solved each in
+  a fresh child process (kernels loaded first, as for **solve**), which adds
+  ``peak_rss_mb`` to their rows. The tests (tests/test_car_accuracy.py) use the same
+  states and seeds.
 * **kappa_tolerance** — max |g(κ e^δ) − g(κ)| over the nodes of D \\ G (and over the
   nodes ≥ 3 goal radii from the goal) at 128²×64, δ ∈ {0.01, 0.03, 0.1}.
 
-Run as a script to print JSON.
+Run as a script to print JSON; ``--time-cost``: only the ψ accuracy rows; ``--fine``:
+only the fine-grid rows of ``ACCURACY_FINE``, merged into the accuracy cases of
+benchmarks/results/pde_car.json (after checking that the Feynman–Kac estimate of this
+run equals the stored one: same seeds, same paths), without rerunning the rest.
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ ILU_KAPPAS = (0.05, 0.5, 5.0)
 ILU_CAP_SECONDS = 20.0
 ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
 ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
-ACCURACY_FINE = {5.0: ((512, 128),)}
+#: finer grids per (b, κ), each solve in its own child (time and peak memory)
+ACCURACY_FINE = {(1.0, 5.0): ((512, 128),), (0.3, 5.0): ((512, 128), (1024, 256))}
 ACCURACY_D16 = ((128, 64), (256, 64))  # the previous 16-direction chain, for comparison
 #: Time-cost (killing) rate μ per κ of the ψ accuracy rows: about half of g killed at
 #: κ = 0.05 (long canonical hitting times), a quarter at κ = 5.
@@ -122,6 +129,18 @@ def _ilu_case(kappa, cells, nt, queue):
     })
 
 
+def _accuracy_solve(leg, cells, nt, extrapolate, directions, states, queue):
+    """One accuracy row's solve in a child: g at the states, wall seconds, peak RSS."""
+    from navtool.core.pde_car import solve_car
+
+    solve_car(leg, 32, 16)  # load the kernels first, as _navtool_case
+    t0 = time.perf_counter()
+    table = solve_car(leg, cells, nt, extrapolate=extrapolate, directions=directions)
+    seconds = time.perf_counter() - t0
+    queue.put({"g": table.evaluate(states)[0].tolist(), "seconds": seconds,
+               "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+
+
 def _run_child(target, args, timeout):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
@@ -163,9 +182,12 @@ def solve_rows(ilu_cap: float = ILU_CAP_SECONDS) -> list[dict]:
 
 
 def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
-                  count: int = STATES, mu: float = 0.0) -> dict:
+                  count: int = STATES, mu: float = 0.0, fine=(), d16: bool = True) -> dict:
     """Max |g − p̂| at the reference states of a case, per grid, with and without
     extrapolation (g at grid nodes: no interpolation).
+
+    ``fine``: more grids, each solved in a fresh child process (rows with
+    ``peak_rss_mb``); ``d16``: also the 16-direction rows of ``ACCURACY_D16``.
 
     ``mu`` > 0: the time-cost table ψ (leg.mu = μ) against the reference with killing
     e^{−μτ} (tests/car_fk_reference.py), at the same states (chosen at μ = 0).
@@ -195,18 +217,28 @@ def accuracy_case(b: float, kappa: float, grids, paths: int = FK_PATHS,
            "fk_paths": paths, "fk_dt": reference_dt(kappa), "fk_running": int(running.sum()),
            "fk_halfwidth_max": float(np.max((hi - lo) / 2)), "fk_seconds": fk_seconds,
            "grids": {}}
-    runs = [(c, nt, 48, ex) for c, nt in grids for ex in (True, False)]
-    runs += [(c, nt, 16, False) for c, nt in ACCURACY_D16]
-    for cells, nt, directions, extrapolate in runs:
-        t0 = time.perf_counter()
-        table = solve_car(leg, cells, nt, extrapolate=extrapolate, directions=directions)
-        seconds = time.perf_counter() - t0
-        err = table.evaluate(states)[0] - p
+    runs = [(c, nt, 48, ex, False) for c, nt in grids for ex in (True, False)]
+    runs += [(c, nt, 48, ex, True) for c, nt in fine for ex in (True, False)]
+    runs += [(c, nt, 16, False, False) for c, nt in (ACCURACY_D16 if d16 else ())]
+    for cells, nt, directions, extrapolate, child in runs:
+        row = {}
+        if child:
+            got = _run_child(_accuracy_solve,
+                             (leg, cells, nt, extrapolate, directions, states), 3600.0)
+            g, seconds = np.asarray(got["g"]), got["seconds"]
+            row["peak_rss_mb"] = got["peak_rss_mb"]
+        else:
+            t0 = time.perf_counter()
+            table = solve_car(leg, cells, nt, extrapolate=extrapolate,
+                              directions=directions)
+            seconds = time.perf_counter() - t0
+            g = table.evaluate(states)[0]
+        err = g - p
         name = (f"{cells}x{nt}" + ("" if extrapolate else " plain")
                 + ("" if directions == 48 else f" d{directions}"))
         out["grids"][name] = {"max_abs_error": float(np.abs(err).max()),
                               "rms_error": float(np.sqrt(np.mean(err**2))),
-                              "errors": err.tolist(), "seconds": seconds}
+                              "errors": err.tolist(), "seconds": seconds, **row}
         print(json.dumps({"case": [b, kappa], "grid": name,
                           "max": out["grids"][name]["max_abs_error"]}), flush=True)
     return out
@@ -242,7 +274,7 @@ def run(ilu_cap: float = ILU_CAP_SECONDS) -> dict:
     """Every part; returns a JSON-ready dict."""
     out = {"benchmark": "pde_car", "tol": 1e-8, "ilu_cap_seconds": ilu_cap,
            "rows": solve_rows(ilu_cap)}
-    out["accuracy"] = [accuracy_case(b, k, ACCURACY_GRIDS + ACCURACY_FINE.get(k, ()))
+    out["accuracy"] = [accuracy_case(b, k, ACCURACY_GRIDS, fine=ACCURACY_FINE.get((b, k), ()))
                        for b, k in ACCURACY_CASES]
     out["accuracy_time_cost"] = time_cost_accuracy()
     out["kappa_tolerance"] = kappa_tolerance()
@@ -281,8 +313,29 @@ def summary(result: dict) -> list[tuple[str, object]]:
     return rows
 
 
+def add_fine_rows(path: Path) -> dict:
+    """Solve only the ``ACCURACY_FINE`` rows and merge them into the stored results.
+
+    The case's Feynman–Kac estimate is recomputed (same seeds and paths) and must equal
+    the stored one, so the new rows are against the same reference as the others.
+    """
+    data = json.loads(path.read_text())
+    cases = {(a["b"], a["kappa"]): a for a in data["result"]["accuracy"]}
+    for (b, kappa), fine in ACCURACY_FINE.items():
+        new = accuracy_case(b, kappa, (), fine=fine, d16=False)
+        old = cases[(b, kappa)]
+        if new["states"] != old["states"] or new["fk_estimate"] != old["fk_estimate"]:
+            raise RuntimeError(f"b={b} κ={kappa}: the reference differs from {path}")
+        grids = {**old["grids"], **new["grids"]}  # in run()'s order: d16 rows last
+        old["grids"] = dict(sorted(grids.items(), key=lambda kv: " d" in kv[0]))
+    path.write_text(json.dumps(data, indent=1) + "\n")
+    return data
+
+
 if __name__ == "__main__":
     if sys.argv[1:] == ["--time-cost"]:  # only the ψ accuracy rows (run() has them too)
         print(json.dumps({"accuracy_time_cost": time_cost_accuracy()}, indent=1))
+    elif sys.argv[1:] == ["--fine"]:
+        add_fine_rows(Path(__file__).resolve().parent / "results" / "pde_car.json")
     else:
         print(json.dumps(run(), indent=1))
