@@ -16,8 +16,9 @@
   centre, a pilot estimate of g in [0.03, 0.97]) against that module's Feynman–Kac
   estimate with 10⁶ paths each (Clopper–Pearson 95% half-width ≤ 0.001), for
   grids 64²×32 … 256²×64 (and the fine grids of ``ACCURACY_FINE`` at κ = 5: 512²×128,
-  and 1024²×256 on the b = 0.3 corridor), extrapolated (the default) and not, and the
-  previous 16-direction chain at 128²×64 and 256²×64. The fine grids are solved each in
+  and 1024²×256, 1024²×512 and 2048²×256 on the b = 0.3 corridor; 2048²×256 peaks at
+  about 14 GB), extrapolated (the default) and not, and the previous 16-direction chain
+  at 128²×64 and 256²×64. The fine grids are solved each in
   a fresh child process (kernels loaded first, as for **solve**), which adds
   ``peak_rss_mb`` to their rows. The tests (tests/test_car_accuracy.py) use the same
   states and seeds.
@@ -50,7 +51,8 @@ ILU_CAP_SECONDS = 20.0
 ACCURACY_CASES = ((1.0, 0.05), (0.3, 0.05), (1.0, 5.0), (0.3, 5.0))
 ACCURACY_GRIDS = ((64, 32), (128, 32), (128, 64), (256, 64))
 #: finer grids per (b, κ), each solve in its own child (time and peak memory)
-ACCURACY_FINE = {(1.0, 5.0): ((512, 128),), (0.3, 5.0): ((512, 128), (1024, 256))}
+ACCURACY_FINE = {(1.0, 5.0): ((512, 128),),
+                 (0.3, 5.0): ((512, 128), (1024, 256), (1024, 512), (2048, 256))}
 ACCURACY_D16 = ((128, 64), (256, 64))  # the previous 16-direction chain, for comparison
 #: Time-cost (killing) rate μ per κ of the ψ accuracy rows: about half of g killed at
 #: κ = 0.05 (long canonical hitting times), a quarter at κ = 5.

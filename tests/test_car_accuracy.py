@@ -11,10 +11,11 @@ centre, g neither ≈ 0 nor ≈ 1), so the tables are compared at their nodes.
   (benchmarks/results/pde_car.json, 10⁶ paths at the same states, max over 20 states)
   plus that measurement's Clopper–Pearson half-width (≤ 0.001), widened by this run's
   own exact interval (Bonferroni over the states, α = 1e-3 per case).
-* heavy: 20 states, 250 000 paths (95 % half-width ≤ 0.002), the grids of docs/car.md:
-  g within 0.003 of this run's exact interval (Bonferroni over the states, α = 1e-3 per
-  case), except at κ = 5 on b = 0.3, where docs/car.md says 0.003 is not reached (best
-  measured 0.0063 at 512²×128), held to that error plus the benchmark's half-width.
+* heavy: 20 states, 250 000 paths (95 % half-width ≤ 0.002), the grids of docs/car.md
+  that meet 0.003: g within 0.003 of this run's exact interval (Bonferroni over the
+  states, α = 1e-3 per case). At κ = 5 on b = 0.3 that grid is 2048²×256 (0.0012 against
+  the benchmark's 10⁶ paths; 512²×128 and 1024²×256 miss, 0.0063 and 0.0055); its solve
+  peaks at about 14 GB and takes about 3 minutes here.
   The interval, not the point estimate, is what is compared: at 250 000 paths the
   estimate alone moves by up to its half-width (the point error of the b = 1,
   κ = 0.05 table at 256²×64 is 0.0034 against this test's 250 000-path estimate,
@@ -42,7 +43,7 @@ MEASURED_HALFWIDTH = 0.001
 
 #: heavy: (cells, heading cells, extrapolate, bound) per (b, κ)
 FINE = {(1.0, 0.05): (256, 64, True, 0.003), (0.3, 0.05): (256, 64, True, 0.003),
-        (1.0, 5.0): (512, 128, False, 0.003), (0.3, 5.0): (512, 128, True, 0.0074)}
+        (1.0, 5.0): (512, 128, False, 0.003), (0.3, 5.0): (2048, 256, True, 0.003)}
 
 
 def leg_of(b: float, kappa: float) -> CanonicalLeg:
