@@ -331,6 +331,15 @@ class ClearanceRaster:
         """Single-point :meth:`points_certified` (plain floats; for callbacks)."""
         return self.point_status(x, y, clearance) == 1
 
+    def _same_label(self, labels: np.ndarray, p, q) -> bool:
+        """Whether the cells of p and q lie in one nonzero component of ``labels``."""
+        i, j = self.cell_of(np.array([np.ravel(p)[:2], np.ravel(q)[:2]], dtype=float))
+        inside = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+        if not bool(np.all(inside)):
+            return False
+        a, b = int(labels[j[0], i[0]]), int(labels[j[1], i[1]])
+        return a != 0 and a == b
+
     def may_connect(self, p, q, clearance: float) -> bool:
         """False only if no path free at ``clearance`` joins the points p and q.
 
@@ -350,12 +359,7 @@ class ClearanceRaster:
             maybe = self.distance + _SQRT2 * self.h >= clearance
             labels, _ = ndimage.label(maybe, structure=np.ones((3, 3), dtype=bool))
             self._reach_labels[key] = labels
-        i, j = self.cell_of(np.array([np.ravel(p)[:2], np.ravel(q)[:2]], dtype=float))
-        inside = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
-        if not bool(np.all(inside)):
-            return False
-        a, b = int(labels[j[0], i[0]]), int(labels[j[1], i[1]])
-        return a != 0 and a == b
+        return self._same_label(labels, p, q)
 
     def surely_connected(self, p, q, clearance: float) -> bool:
         """True only if a path free at ``clearance`` joins p and q (the raster proves it).
@@ -371,12 +375,7 @@ class ClearanceRaster:
         if labels is None:
             labels, _ = ndimage.label(self.certified(clearance))
             self._sure_labels[key] = labels
-        i, j = self.cell_of(np.array([np.ravel(p)[:2], np.ravel(q)[:2]], dtype=float))
-        inside = (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
-        if not bool(np.all(inside)):
-            return False
-        a, b = int(labels[j[0], i[0]]), int(labels[j[1], i[1]])
-        return a != 0 and a == b
+        return self._same_label(labels, p, q)
 
     def certified_path(self, p, q, clearance: float) -> np.ndarray | None:
         """A polyline from p to q free at ``clearance``, through certified cells, or None.

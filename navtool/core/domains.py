@@ -597,14 +597,19 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     margin = [0.0, max_leg_cost, 0.0]  # start margin, cost cap, goal floor (set below)
     precise = [False]  # True: exact scale bounds (the fast raster found nothing)
 
+    def goal_cap(q1, rcap):
+        # intermediate (rcap None): r_i ≤ r_max, and 2 r_i + r_N < |q_N − q_i| leaves
+        # the final leg room; None when there is none
+        if rcap is not None:
+            return rcap
+        room = 0.5 * (float(np.linalg.norm(q_goal - q1)) - goal_radius) / _STRICT
+        rcap = min(r_max, room)
+        return rcap if rcap > 0 else None
+
     def best_placement(q0, r0, q1, rcap, final, any_only=False):
+        rcap = goal_cap(q1, rcap)
         if rcap is None:
-            # intermediate: r_i ≤ r_max, and 2 r_i + r_N < |q_N − q_i| leaves the final
-            # leg room
-            room = 0.5 * (float(np.linalg.norm(q_goal - q1)) - goal_radius) / _STRICT
-            rcap = min(r_max, room)
-            if not rcap > 0:
-                return None
+            return None
         best = None
         floor = 0.0 if final else min(margin[2], 0.5 * rcap)
         for gi, grp in enumerate(groups):
@@ -626,11 +631,9 @@ def fit_legs(free: FreeSpace, path, start, goal, start_radius: float, goal_radiu
     def level_at(q0, r0, q1, rcap, final, below=None):
         # the lowest rung of ``margins`` at which some shape fits (None: none before
         # ``below``); the same goal caps as best_placement
+        rcap = goal_cap(q1, rcap)
         if rcap is None:
-            room = 0.5 * (float(np.linalg.norm(q_goal - q1)) - goal_radius) / _STRICT
-            rcap = min(r_max, room)
-            if not rcap > 0:
-                return None
+            return None
         rungs = [(m, 0.0 if final else min(f, 0.5 * rcap)) for m, _c, f in margins]
         best = below
         for grp in groups:
