@@ -151,3 +151,39 @@ def test_lowest_rung_agrees_with_placing_rung_by_rung(fast):
             checked += 1
             agreed_nonzero += k is not None and k > 0
     assert checked >= 100 and agreed_nonzero >= 1
+
+
+def test_discrete_curvature_of_a_sampled_circle_is_exact():
+    # chords of a circle of radius R at angle Δ: turning angle Δ over chord 2R sin(Δ/2)
+    from navtool.core.path_centering import polyline_curvature
+
+    r, delta = 0.7, 0.2
+    phi = np.arange(0.0, 1.5, delta)
+    pts = r * np.column_stack([np.cos(phi), np.sin(phi)])
+    want = delta / (2.0 * r * np.sin(delta / 2.0))
+    assert np.allclose(polyline_curvature(pts), want, rtol=1e-12)
+
+
+def test_limit_curvature_rounds_a_corner_within_the_bound_and_stays_free():
+    from navtool.core.path_centering import (
+        limit_curvature,
+        polyline_curvature,
+        polyline_headings,
+    )
+
+    space = FreeSpace2D(BOX, [], [], 0.1)
+    corner = resample_polyline(np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 5.0]]), 0.05)
+    kmax = 1.0 / 0.4
+    out, ok = limit_curvature(corner, kmax, space, start_heading=0.0)
+    assert ok and all_free(space, out)
+    assert np.allclose(out[0], corner[0]) and np.allclose(out[-1], corner[-1])
+    lead = out[0] - np.linalg.norm(out[1] - out[0]) * np.array([1.0, 0.0])
+    assert polyline_curvature(np.vstack([lead, out])).max() <= kmax * (1 + 1e-9)
+    head = polyline_headings(out, 0.0)
+    assert head[0] == 0.0 and abs(head[-1] - np.pi / 2) < 0.05
+    # a bound not met within the iteration budget is reported: a 0.5 m wide U-turn
+    # asked for a 5 m turning radius, 50 half steps
+    u_turn = resample_polyline(np.array([[1.0, 1.0], [9.0, 1.0], [9.0, 1.5],
+                                         [1.0, 1.5]]), 0.05)
+    _, ok = limit_curvature(u_turn, 1.0 / 5.0, space, start_heading=0.0, iterations=50)
+    assert not ok

@@ -22,6 +22,11 @@ cell or climbs D, and every segment of the result is checked with the exact segm
 test; segments that fail have both their end points put back where the resampled
 original had them (which lies on the original free segments), repeatedly, so the result
 is always free — at worst it is the resampled original route.
+
+A car's route (Dubins) must keep its turns within the turning radius ρ: after centring,
+:func:`limit_curvature` flattens the vertices whose discrete curvature exceeds 1/ρ
+(half Laplacian steps, the turn away from the start heading included) and the route's
+headings become the centred polyline's tangents (:func:`polyline_headings`).
 """
 
 from __future__ import annotations
@@ -235,7 +240,7 @@ def limit_curvature(points: np.ndarray, max_curvature: float, free, *,
             break
         cur[idx] = cur[idx] + 0.5 * (cur[idx - 1] - 2.0 * cur[idx] + cur[idx + 1])
     out = _repair(cur[lead:], pts, free)
-    if out is not cur[lead:] and not np.array_equal(out, cur[lead:]):
+    if not np.array_equal(out, cur[lead:]):  # segments put back: the bound may not hold
         ok = False
     if start_heading is not None:
         probe = np.vstack([cur[0], out])
