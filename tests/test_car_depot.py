@@ -23,8 +23,8 @@ from navtool.core.path_centering import polyline_curvature
 MAPS = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
 DEPOT = MAPS / "nav2_depot" / "depot.yaml"
 
-pytestmark = pytest.mark.skipif(not DEPOT.is_file(),
-                                reason="../shared/maps not present beside the clone")
+needs_depot = pytest.mark.skipif(not DEPOT.is_file(),
+                                 reason="../shared/maps not present beside the clone")
 
 MISSION = f"""\
 format = "navtool.mission/1"
@@ -57,6 +57,7 @@ def run(*args):
     return CliRunner().invoke(cli, [str(a) for a in args])
 
 
+@needs_depot
 def test_dubins_car_on_the_depot_plans_certifies_and_exports(tmp_path):
     (tmp_path / "m.toml").write_text(MISSION)
     plan = tmp_path / "m.plan.json"
@@ -87,7 +88,7 @@ def test_dubins_car_on_the_depot_plans_certifies_and_exports(tmp_path):
 CORRIDOR = Path(__file__).resolve().parents[1] / "missions" / "car_corridor.toml"
 
 
-@pytest.mark.parametrize("where", ["depot", "corridor"])
+@pytest.mark.parametrize("where", [pytest.param("depot", marks=needs_depot), "corridor"])
 def test_centred_dubins_route_keeps_the_turning_bound(tmp_path, where):
     """Centred and smoothed (corridor), or kept as OMPL's Dubins path where smoothing
     cannot meet the bound inside the free space (the depot route): either way every
