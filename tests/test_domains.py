@@ -317,6 +317,8 @@ def grid_path(free, blocked, start_cell, goal_cell):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not Path(ARENA).is_file(),
+                    reason="../shared/maps not present beside the clone")
 def test_real_map_movingai_arena():
     bounds, polys, blocked = load_movingai(ARENA)
     free = FreeSpace2D(bounds, [], polys, 0.2)
