@@ -258,6 +258,21 @@ def _rotation(direction: np.ndarray, offset: float) -> np.ndarray:
     return r @ roll
 
 
+def _leg_frame(group: ShapeGroup, start, start_radius: float, goal, goal_radius_cap: float):
+    """(q_{i−1}, q_i, q_i − q_{i−1}, its length, ε, cap) of a leg for one shape.
+
+    cap = min((|q_i − q_{i−1}| − r_{i−1})/ε, r_cap/ε)/(1 + 1e−9): the largest scale at
+    which the goal set ℓε stays clear of G_{i−1} and within its radius cap.
+    """
+    q0 = np.asarray(start, dtype=float).ravel()
+    q1 = np.asarray(goal, dtype=float).ravel()
+    d = q1 - q0
+    dist = float(np.linalg.norm(d))
+    eps = group.leg.goal_radius
+    cap = min((dist - start_radius) / eps / _STRICT, goal_radius_cap / eps)
+    return q0, q1, d, dist, eps, cap
+
+
 def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start_radius: float,
               goal, goal_radius_cap: float,
               angle_offsets: Sequence[float] = (0.0,),
@@ -302,12 +317,7 @@ def place_leg(free: FreeSpace, group: ShapeGroup, group_index: int, start, start
         Empty when no angle is feasible.
     """
     leg = group.leg
-    q0 = np.asarray(start, dtype=float).ravel()
-    q1 = np.asarray(goal, dtype=float).ravel()
-    d = q1 - q0
-    dist = float(np.linalg.norm(d))
-    eps = leg.goal_radius
-    cap = min((dist - start_radius) / eps / _STRICT, goal_radius_cap / eps)
+    q0, q1, d, dist, eps, cap = _leg_frame(group, start, start_radius, goal, goal_radius_cap)
     if not cap > 0 or dist == 0:
         return []
     g0 = np.asarray(leg.goal_center, dtype=float)
@@ -367,12 +377,7 @@ def lowest_rung(free: FreeSpace, group: ShapeGroup, start, start_radius: float, 
     or None.
     """
     leg = group.leg
-    q0 = np.asarray(start, dtype=float).ravel()
-    q1 = np.asarray(goal, dtype=float).ravel()
-    d = q1 - q0
-    dist = float(np.linalg.norm(d))
-    eps = leg.goal_radius
-    cap = min((dist - start_radius) / eps / _STRICT, goal_radius_cap / eps)
+    q0, q1, d, dist, eps, cap = _leg_frame(group, start, start_radius, goal, goal_radius_cap)
     n = len(rungs) if below is None else min(below, len(rungs))
     if not cap > 0 or dist == 0 or n <= 0:
         return None

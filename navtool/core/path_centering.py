@@ -242,9 +242,6 @@ def limit_curvature(points: np.ndarray, max_curvature: float, free, *,
     out = _repair(cur[lead:], pts, free)
     if not np.array_equal(out, cur[lead:]):  # segments put back: the bound may not hold
         ok = False
-    if start_heading is not None:
-        probe = np.vstack([cur[0], out])
-        ok = ok and bool(np.all(polyline_curvature(probe) <= max_curvature * (1 + 1e-9)))
-    else:
-        ok = ok and bool(np.all(polyline_curvature(out) <= max_curvature * (1 + 1e-9)))
+    probe = out if start_heading is None else np.vstack([cur[0], out])
+    ok = ok and bool(np.all(polyline_curvature(probe) <= max_curvature * (1 + 1e-9)))
     return out, ok

@@ -96,6 +96,16 @@ def _turn(base, inv_ht, bt):
     return base, base - bt * inv_ht
 
 
+@numba.njit(inline="always")
+def _node_probs(hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k):
+    """:func:`_probs` of node (i, j, k) whose crossing row is ``rw`` (the chain's arrays)."""
+    o1 = hd[k, 0]
+    o2 = hd[k, 1]
+    ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
+    return _probs(hr[k, 0], frac[rw, o1], bval[rw, o1], hr[k, 1], frac[rw, o2],
+                  bval[rw, o2], ap, am, kill)
+
+
 @numba.njit(cache=True, nogil=True)
 def _factor(lo, up, cp, inv_den, z):
     """Factorise the cyclic system x_k − lo_k x_{k−1} − up_k x_{k+1} (indices mod n).
@@ -203,12 +213,8 @@ def line_sweep(g, rhs, chain, reg, dir_i, dir_j, rhs_is_b):
             else:
                 rw = row[i, j]
                 for k in range(nt):
-                    o1 = hd[k, 0]
-                    o2 = hd[k, 1]
-                    ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    p1, p2, pm, pp, bk, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                                   hr[k, 1], frac[rw, o2], bval[rw, o2],
-                                                   ap, am, kill)
+                    p1, p2, pm, pp, bk, _ = _node_probs(
+                        hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)
                     v = bk if rhs_is_b else rf[b + k]
                     if p1 != 0.0:
                         v += p1 * gf[b + k + fo1[k]]
@@ -254,14 +260,10 @@ def apply_operator(g, chain, reg, out):
             else:
                 rw = row[i, j]
                 for k in range(nt):
-                    o1 = hd[k, 0]
-                    o2 = hd[k, 1]
                     km = k - 1 if k > 0 else nt - 1
                     kp = k + 1 if k < nt - 1 else 0
-                    ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    p1, p2, pm, pp, _, _ = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                                  hr[k, 1], frac[rw, o2], bval[rw, o2],
-                                                  ap, am, kill)
+                    p1, p2, pm, pp, _, _ = _node_probs(
+                        hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)
                     v = gf[b + k] - pm * gf[b + km] - pp * gf[b + kp]
                     if p1 != 0.0:
                         v -= p1 * gf[b + k + fo1[k]]
@@ -301,11 +303,8 @@ def residual(g, rhs, chain, reg, out, rhs_is_b):
             else:
                 rw = row[i, j]
                 for k in range(nt):
-                    o1 = hd[k, 0]
-                    o2 = hd[k, 1]
-                    ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                    bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
+                    bk = _node_probs(
+                        hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)[4]
                     v = bk - of[b + k]
                     of[b + k] = v
                     s += v * v
@@ -324,11 +323,8 @@ def dot_b(v, chain):
                 continue
             rw = row[i, j]
             for k in range(nt):
-                o1 = hd[k, 0]
-                o2 = hd[k, 1]
-                ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                bk = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                            hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
+                bk = _node_probs(
+                    hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)[4]
                 s += bk * v[i, j, k]
     return s
 
@@ -346,11 +342,8 @@ def boundary_rhs(chain, out):
                 continue
             rw = row[i, j]
             for k in range(nt):
-                o1 = hd[k, 0]
-                o2 = hd[k, 1]
-                ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-                out[i, j, k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                                      hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[4]
+                out[i, j, k] = _node_probs(
+                    hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)[4]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -360,11 +353,8 @@ def _line_rates(chain, i, j, out):
     nt = out.shape[0]
     rw = row[i, j]
     for k in range(nt):
-        o1 = hd[k, 0]
-        o2 = hd[k, 1]
-        ap, am = _turn(base, inv_ht, beta[i, j, k] if closed else 0.0)
-        out[k] = _probs(hr[k, 0], frac[rw, o1], bval[rw, o1],
-                        hr[k, 1], frac[rw, o2], bval[rw, o2], ap, am, kill)[5]
+        out[k] = _node_probs(
+            hd, hr, frac, bval, base, inv_ht, beta, closed, kill, rw, i, j, k)[5]
 
 
 @numba.njit(cache=True, nogil=True)

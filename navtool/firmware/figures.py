@@ -35,10 +35,8 @@ def firmware_figures(legs: list[PlacedTable], files: dict[str, str], quantize: s
         "source_bytes": {name: len(text) for name, text in files.items()},
     }
     # the flash the same tables take in either storage (identical tables stored once)
-    other = "u16" if not quantize else None
-    other_bytes = build_layout(legs, control_rate=1.0, quantize=other).table_bytes
-    fig["table_bytes_by_storage"] = {fig["quantize"]: layout.table_bytes,
-                                     (other or "float32"): other_bytes}
+    fig["table_bytes_by_storage"] = {"float32": layout.table_bytes_as(None),
+                                     "u16": layout.table_bytes_as("u16")}
     if quantize:
         q = quantization_error(legs, quantize=quantize, rng=np.random.default_rng(0))
         fig["quantization"] = {"max_error": q["max_error"], "bound": q["max_bound"],

@@ -134,6 +134,11 @@ class FirmwareLayout:
         """Bytes of all stored field arrays."""
         return sum(t.nbytes for t in self.tables)
 
+    def table_bytes_as(self, storage: str | None) -> int:
+        """Bytes the same field arrays take stored as ``"u16"`` codes or float32 (None)."""
+        width = 2 if storage == "u16" else 4
+        return sum(int(t.values.size) * width for t in self.tables)
+
     @property
     def leg_bytes(self) -> int:
         """Bytes of the per-leg descriptors (as laid out on a 32-bit MCU)."""
